@@ -1,0 +1,75 @@
+"""The key space: the one place that names every Zenoh key of a run.
+
+Everything a run publishes lives under ``swarm/<run>/``::
+
+    swarm/<run>/clock                tick announcements (world -> all)            control plane
+    swarm/<run>/sense/<agent>        sensor readings for one agent (world -> agent) control plane
+    swarm/<run>/done/<agent>         agent finished a tick, with its commands       control plane
+    swarm/<run>/radio/<agent>        radio transmissions sent by <agent>           radio plane
+    swarm/<run>/drop/<agent>         channel decisions taken by receiver <agent>   control plane
+    swarm/<run>/state/<agent>        estimated state published by an agent         control plane
+    swarm/<run>/truth/<agent>        ground truth of an agent (world)              control plane
+    swarm/<run>/links/<agent>        one agent's row of the link table (world)     control plane
+    swarm/<run>/stats/<process>      a process's final publish counters           control plane
+    swarm/<run>/control/<verb>       launcher commands (start, stop)               control plane
+    swarm/<run>/alive/<process>      liveliness tokens                            (not recorded)
+    swarm/<run>/viz/...              visualization (Foxglove schemas)              control plane
+"""
+
+from __future__ import annotations
+
+ROOT = "swarm"
+
+CLOCK = "clock"
+SENSE = "sense"
+DONE = "done"
+RADIO = "radio"
+DROP = "drop"
+STATE = "state"
+TRUTH = "truth"
+LINKS = "links"
+STATS = "stats"
+CONTROL = "control"
+ALIVE = "alive"
+VIZ = "viz"
+
+#: Kinds carried on the radio plane: the only ones that pass the channel model.
+RADIO_PLANE = frozenset({RADIO})
+
+_VALID = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
+
+
+def check_name(name: str, what: str = "name") -> str:
+    """Return ``name`` if it is a safe single key chunk (no ``/``, ``*``, ``$``, ``?``, ``#``)."""
+    if not name or not set(name) <= _VALID:
+        raise ValueError(f"{what} {name!r} is not a valid key chunk (use letters, digits, '_', '-', '.')")
+    return name
+
+
+def prefix(run: str) -> str:
+    """``swarm/<run>``: the prefix of every key of one run."""
+    return f"{ROOT}/{check_name(run, 'run id')}"
+
+
+def key(run: str, kind: str, name: str | None = None) -> str:
+    """The key of one kind, optionally for one agent or process: ``swarm/<run>/<kind>[/<name>]``."""
+    base = f"{prefix(run)}/{kind}"
+    return base if name is None else f"{base}/{check_name(name)}"
+
+
+def wildcard(run: str, kind: str | None = None) -> str:
+    """``swarm/<run>/**`` or ``swarm/<run>/<kind>/*`` (every agent of one kind)."""
+    return f"{prefix(run)}/**" if kind is None else f"{prefix(run)}/{kind}/*"
+
+
+def split(full_key: str) -> tuple[str, str, str | None]:
+    """Split ``swarm/<run>/<kind>[/<name>]`` into ``(run, kind, name)``.
+
+    Raises ``ValueError`` naming the key when it is not in the key space.
+    """
+    parts = full_key.split("/")
+    if len(parts) < 3 or parts[0] != ROOT:
+        raise ValueError(f"key {full_key!r} is not under {ROOT}/<run>/")
+    run, kind = parts[1], parts[2]
+    name = "/".join(parts[3:]) or None
+    return run, kind, name

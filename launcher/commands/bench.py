@@ -1,0 +1,43 @@
+"""``swarm bench {localization,deployment,coverage,swarm}``: benchmarks.
+
+A benchmark prints ratios measured side by side in one run (never a timed test). Each bench
+module exposes ``run(**options) -> dict`` and ``format_table(result) -> str``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+
+from launcher.commands.arguments import positive_int
+
+BENCHES = {
+    "localization": "agents.localization.bench",
+    "deployment": "agents.deployment.bench",
+    "coverage": "agents.coverage.bench",
+    "swarm": "launcher.bench_swarm",
+}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("bench", help="run a benchmark and print measured ratios")
+    inner = parser.add_subparsers(dest="bench", metavar="BENCH")
+    inner.required = True
+    for name in BENCHES:
+        sub = inner.add_parser(name, help=f"the {name} benchmark")
+        sub.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+        sub.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
+        if name == "swarm":
+            sub.add_argument("--agents", type=positive_int, default=100, help="number of agents (default: 100)")
+        sub.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    module = importlib.import_module(BENCHES[args.bench])
+    options = {"quick": args.quick}
+    if args.bench == "swarm":
+        options["agents"] = args.agents
+    result = module.run(**options)
+    print(json.dumps(result, indent=2) if args.json else module.format_table(result))
+    return 0

@@ -1,0 +1,41 @@
+"""``swarm experiment {localization,deployment,coverage}``: the thesis's experiments.
+
+Each experiment module exposes ``run(out: Path, seed: int, **options) -> dict`` (writes
+``out/metrics.json`` and PNG figures, returns the metrics) and ``format_table(metrics) -> str``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from pathlib import Path
+
+from launcher.commands.arguments import positive_int, seed
+
+EXPERIMENTS = {
+    "localization": "agents.localization.experiment",
+    "deployment": "agents.deployment.experiment",
+    "coverage": "agents.coverage.experiment",
+}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("experiment", help="reproduce one of the thesis's experiments")
+    inner = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT")
+    inner.required = True
+    for name in EXPERIMENTS:
+        sub = inner.add_parser(name, help=f"the {name} experiment")
+        sub.add_argument("--out", type=Path, default=Path("out") / name, help="output folder (default: out/%(prog)s)")
+        sub.add_argument("--seed", type=seed, default=0, help="random seed (default: 0)")
+        if name == "localization":
+            sub.add_argument("--runs", type=positive_int, default=100, help="Monte Carlo runs (default: 100)")
+        sub.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    module = importlib.import_module(EXPERIMENTS[args.experiment])
+    options = {"runs": args.runs} if args.experiment == "localization" else {}
+    metrics = module.run(out=args.out, seed=args.seed, **options)
+    print(module.format_table(metrics))
+    print(f"metrics and figures written to {args.out}/")
+    return 0
