@@ -1,0 +1,105 @@
+"""EKF with intermittent observations (Sec. 3.5.4-3.5.5; Sinopoli et al. 2004).
+
+The state is the pose (x, y, theta). Prediction is the unicycle driven by odometry (v, omega)
+with covariance Q = G Sigma_u G^T; the observation, when there is one, is the ToTal pose with its
+first-order covariance (``total_covariance``) as R_v(k). A step without an observation is a pure
+prediction (the arrival indicator gamma_k = 0 in Sinopoli et al.). Observations are
+Mahalanobis-gated so that triangulations near the beacons' circle, whose linearized covariance
+understates their error, are rejected.
+
+Triggers decide whether to ask for an observation at all: the thesis's rule on the true error
+(:func:`error_trigger`, a comparison only: a robot never knows its true error) and the practical
+rule on the filter's own covariance (:func:`covariance_trigger`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from agents.localization.checks import as_array
+from agents.localization.geometry import wrap_angle
+from agents.localization.motion import unicycle, unicycle_jacobian
+
+#: Gate: reject observations beyond the 99 % chi-square quantile of a 3-D innovation
+#: (scipy.stats.chi2.ppf(0.99, 3); a constant so agent processes need not import scipy.stats).
+GATE_99 = 11.344866730144373
+
+_H = np.eye(3)
+
+
+def _residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.asarray(a, dtype=float).reshape(3) - np.asarray(b, dtype=float).reshape(3)
+    d[2] = wrap_angle(d[2])
+    return d.reshape(-1, 1) if np.ndim(a) == 2 else d
+
+
+class IntermittentEKF(ExtendedKalmanFilter):
+    """Pose EKF on filterpy's ``ExtendedKalmanFilter`` with intermittent ToTal observations.
+
+    Parameters
+    ----------
+    pose0 : (3,) initial pose (x, y, theta).
+    P0 : (3, 3) initial covariance.
+    odometry_var : (2, 2) covariance of the measured (v, omega), or a scalar variance of v alone.
+    gate : Mahalanobis gate on the innovation (chi-square, 3 dof); ``None`` disables gating.
+    """
+
+    def __init__(self, pose0: np.ndarray, P0: np.ndarray, odometry_var, gate: float | None = GATE_99) -> None:
+        super().__init__(dim_x=3, dim_z=3)
+        self.x = as_array(pose0, "pose0", trailing=(3,)).reshape(3).copy()
+        P0 = as_array(P0, "P0", trailing=(3, 3))
+        if P0.shape != (3, 3):
+            raise ValueError(f"P0: expected shape (3, 3), got {P0.shape}")
+        self.P = P0.copy()
+        q = as_array(odometry_var, "odometry_var")
+        if q.ndim == 0:
+            q = np.diag([float(q), 0.0])
+        if q.shape != (2, 2):
+            raise ValueError(f"odometry_var: expected a scalar or shape (2, 2), got {q.shape}")
+        if np.any(np.diag(q) < 0):
+            raise ValueError("odometry_var: variances must be >= 0")
+        self.odometry_var = q
+        self.gate = gate
+        self._u = (0.0, 0.0, 0.0)
+
+    def predict_x(self, u=0) -> None:
+        v, omega, dt = self._u
+        self.x = unicycle(self.x, v, omega, dt)
+
+    def predict(self, v: float, omega: float, dt: float) -> None:  # type: ignore[override]
+        """Propagate with odometry (v, omega) over dt: x = f(x, u), P = F P F^T + G Sigma_u G^T."""
+        f, g = unicycle_jacobian(self.x, v, omega, dt)
+        self.F = f
+        self.Q = g @ self.odometry_var @ g.T
+        self._u = (float(v), float(omega), float(dt))
+        super().predict()
+
+    def mahalanobis2(self, z: np.ndarray, R: np.ndarray) -> float:
+        """Squared Mahalanobis distance of observation z (3,) with covariance R (3, 3)."""
+        y = _residual(z, self.x)
+        return float(y @ np.linalg.solve(self.P + R, y))
+
+    def update(self, z: np.ndarray, R: np.ndarray) -> bool:  # type: ignore[override]
+        """Fuse an observed pose z (3,) with covariance R (3, 3); False if gated out (no change)."""
+        z = as_array(z, "z", trailing=(3,)).reshape(3)
+        R = as_array(R, "R", trailing=(3, 3))
+        if self.gate is not None and not self.mahalanobis2(z, R) <= self.gate:
+            return False
+        super().update(z, HJacobian=lambda x: _H, Hx=lambda x: x, R=R, residual=_residual)
+        self.x = np.asarray(self.x, dtype=float).reshape(3)
+        self.x[2] = wrap_angle(self.x[2])
+        return True
+
+
+def covariance_trigger(P: np.ndarray, threshold: float) -> bool:
+    """Ask for an observation when the filter's own position std sqrt(P_xx + P_yy) exceeds ``threshold`` (m)."""
+    return bool(np.sqrt(P[0, 0] + P[1, 1]) > threshold)
+
+
+def error_trigger(estimate: np.ndarray, truth: np.ndarray, threshold: float) -> bool:
+    """The thesis's rule (Sec. 6.1.3): observe when the true position error exceeds ``threshold`` (m).
+
+    Needs the ground truth, which a robot never has: kept only as a comparison.
+    """
+    return bool(np.hypot(estimate[0] - truth[0], estimate[1] - truth[1]) > threshold)
