@@ -45,7 +45,9 @@ class Triangulation(NamedTuple):
 
     position : (..., 2) robot position; NaN where not ``valid``.
     heading : (...,) robot heading in (-pi, pi]; NaN where not ``valid``.
-    reliability : (...,) 1/|D|, 0 where not ``valid``.
+    reliability : (...,) 1/|D|, the published measure (Pierlot & Van Droogenbroeck): the position
+        error scales with it, so it grows without bound towards the circumcircle; 0 where not
+        ``valid`` (and 0 on the lines through two beacons, where D is infinite).
     valid : (...,) False on the circumcircle or for degenerate geometry.
     """
 

@@ -1,0 +1,204 @@
+"""``swarm experiment coverage``: §6.3 of the thesis (Figs. 57-61) plus the CVT anchors.
+
+* local gradient (Eq. 37), two robots, two pairs of starts: where they stop (Fig. 57);
+* one robot exploring with F2 (Eq. 58) and with F3 (Eq. 59) over a CVT for 1000 iterations:
+  when every cell has been visited, how far it travelled, the visit graph (Figs. 58-61);
+* Proposition 5.4.1's bound t*; N*H of Lloyd on the uniform unit square for N = 4, 16, 64;
+* mixed coverage (§5.5), communication cost (App. A), iterative update (§5.4.2) as summaries.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from agents.coverage import params as P
+from agents.coverage.communication import combined_objective, communication_cost, data_rates, delivery_costs
+from agents.coverage.density import drifting_density, peak_value, thesis_density
+from agents.coverage.exploration import visit_bound
+from agents.coverage.iterative import iterative_update
+from agents.coverage.mixed import place_static_sensors, residual_density
+from agents.coverage.objective import coverage_objective
+from agents.coverage.robot import CoverageContext
+from agents.coverage.simulate import first_all_visited, path_length, simulate
+from agents.coverage.space import Grid, MissionSpace, grid as make_grid
+from agents.coverage.voronoi import hexagonal_bound, quantization_cost, tessellate
+
+
+def single_sensor_maxima(space: MissionSpace, g: Grid, values: np.ndarray, params: P.CoverageParams, step: float = 0.02) -> list[list[float]]:
+    """Local maxima of F for one robot (Eq. 33 with N = 1) over positions on a ``step`` lattice."""
+    from scipy.ndimage import maximum_filter
+
+    xs = np.arange(step / 2, 1.0, step)
+    F = np.array([[coverage_objective([[x, y]], values, g, params.sensing) for x in xs] for y in xs])
+    peaks = np.nonzero(F == maximum_filter(F, size=5, mode="nearest"))
+    return [[float(xs[ix]), float(xs[iy])] for iy, ix in zip(*peaks)]
+
+
+def _gradient_runs(space: MissionSpace, g: Grid, tess, values: np.ndarray, params: P.CoverageParams, maxima, iterations: int):
+    context = CoverageContext(space, g, tess, params, "gradient")
+    out, runs = [], []
+    peaks = np.array(maxima)
+    for starts in P.GRADIENT_STARTS:
+        run = simulate(starts, context, thesis_density, iterations, stop_when_all_stopped=True, snapshot_times=(0, 5, 10, 20, 40))
+        final = run.positions[-1]
+        nearest = [int(np.argmin(np.linalg.norm(peaks - p, axis=1))) for p in final]
+        out.append(
+            {
+                "starts": [list(s) for s in starts],
+                "converged_to": final.round(4).tolist(),
+                "nearest_local_maximum": [peaks[i].tolist() for i in nearest],
+                "distance_to_it": [float(np.linalg.norm(peaks[i] - p)) for i, p in zip(nearest, final)],
+                "final_F": coverage_objective(final, values, g, params.sensing),
+                "iterations": int(len(run.cells)),
+                "stopped": bool(run.stopped[-1].all()),
+                "reached_global": [bool(np.linalg.norm(p - np.array(P.GLOBAL_MAXIMUM)) < 0.06) for p in final],
+            }
+        )
+        runs.append(run)
+    return out, runs
+
+
+def _exploration(space: MissionSpace, g: Grid, tess, params: P.CoverageParams, strategy: str, iterations: int):
+    context = CoverageContext(space, g, tess, params, strategy)
+    snaps = tuple(t for t in (25, 100, 250, iterations - 1) if 0 <= t < iterations)
+    run = simulate([P.EXPLORATION_START], context, thesis_density, iterations, snapshot_times=snaps)
+    cells = run.cells[:, 0]
+    t_all = first_all_visited(run.cells, len(tess.areas))
+    changes = np.nonzero(np.diff(cells) != 0)[0]
+    edges: dict[tuple[int, int], int] = {}
+    for i in changes:
+        key = (int(min(cells[i], cells[i + 1])), int(max(cells[i], cells[i + 1])))
+        edges[key] = edges.get(key, 0) + 1
+    visited_over_time = [int(len(np.unique(cells[: t + 1]))) for t in range(len(cells))]
+    metrics = {
+        "cells": int(len(tess.areas)),
+        "all_visited_at": t_all,
+        "travel": path_length(run.positions, t_all) if t_all is not None else None,
+        "total_travel": path_length(run.positions),
+        "visits": np.bincount(cells, minlength=len(tess.areas)).tolist(),
+        "cell_changes": int(len(changes)),
+        "distinct_edges": int(len(edges)),
+    }
+    return metrics, run, edges, visited_over_time
+
+
+def _lloyd(seed: int, restarts: int, points_per_side: int) -> tuple[dict, dict]:
+    g = make_grid(MissionSpace.unit_square(), 1.0 / points_per_side)
+    result, generators = {}, {}
+    for n in P.LLOYD_SIZES:
+        best, best_z = np.inf, None
+        for r in range(restarts):
+            tess = tessellate(g, n, np.random.default_rng([seed, n, r]), iterations=1000)
+            nh = quantization_cost(tess.generators, g)
+            if nh < best:
+                best, best_z = nh, tess.generators
+        result[str(n)] = best
+        generators[str(n)] = best_z
+    return result, generators
+
+
+def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts: int = 3, lloyd_grid: int = P.LLOYD_GRID, figures: bool = True) -> dict:
+    """Run the experiment, write ``out/metrics.json`` and PNG figures, return the metrics."""
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    params = P.DEFAULT
+    iterations = params.exploration.iterations if iterations is None else iterations
+    if iterations < 1 or lloyd_restarts < 1 or lloyd_grid < 10:
+        raise ValueError(f"need iterations >= 1, lloyd_restarts >= 1, lloyd_grid >= 10; got {iterations}, {lloyd_restarts}, {lloyd_grid}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+
+    space = MissionSpace.unit_square()
+    g = make_grid(space, params.grid_spacing)
+    values = np.where(g.free, thesis_density(g.centres), 0.0)
+    tess = tessellate(g, params.exploration.cells, rng, params.exploration.lloyd_iterations)
+    maxima = single_sensor_maxima(space, g, values, params)
+
+    gradient, gradient_runs = _gradient_runs(space, g, tess, values, params, maxima, P.GRADIENT_ITERATIONS)
+    f2, run2, edges2, seen2 = _exploration(space, g, tess, params, "F2", iterations)
+    f3, run3, edges3, seen3 = _exploration(space, g, tess, params, "F3", iterations)
+    r_bar = peak_value()
+    t_star = visit_bound(tess.areas, r_bar, g.area)
+    lloyd, lloyd_z = _lloyd(seed, lloyd_restarts, lloyd_grid)
+
+    model = run3.states[0].map.value
+    sites, achieved = place_static_sensors(model, g, params.r_min, params.coverage_threshold, params.range_sensor)
+    residual = residual_density(model, g, sites, params.range_sensor)
+    final = np.array(gradient[0]["converged_to"])
+    rates = data_rates(final, values, g, params.sensing, bits_per_detection=1000.0)
+    costs = delivery_costs(final, np.zeros(2), params.energy)
+    G = communication_cost(rates, costs)
+    iterative_context = CoverageContext(space, g, tess, params, "F3")
+    iterative = iterative_update(iterative_context, drifting_density(), [P.EXPLORATION_START], phases=3, explore_iterations=max(iterations // 3, 1))
+
+    metrics = {
+        "seed": seed,
+        "parameters": {
+            "D": params.sensing.radius, "p0": params.sensing.p0, "lambda": params.sensing.lam,
+            "grid_spacing": params.grid_spacing, "cells": params.exploration.cells,
+            "iterations": iterations, "memory": params.exploration.memory, "max_step": params.motion.max_step,
+        },
+        "single_robot_local_maxima": maxima,
+        "gradient": {**gradient[0], "configurations": gradient},
+        "F2": f2,
+        "F3": f3,
+        "bound_t_star": t_star,
+        "R_bar": r_bar,
+        "cell_areas": [float(tess.areas.min()), float(tess.areas.max())],
+        "lloyd": lloyd,
+        "lloyd_reference": {"square_lattice": 1.0 / 6.0, "hexagonal_bound": hexagonal_bound(), "restarts": lloyd_restarts, "grid": lloyd_grid},
+        "mixed": {
+            "R_MIN": params.r_min, "C_th": params.coverage_threshold, "static_sensors": sites.round(4).tolist(),
+            "min_coverage_informative": achieved,
+            "residual_mass_fraction": float(residual.sum() / max(np.nansum(np.where(g.free, np.nan_to_num(model), 0)), 1e-12)),
+        },
+        "communication": {
+            "base": [0.0, 0.0], "bits_per_detection": 1000.0, "G": G,
+            "F": gradient[0]["final_F"], "J": combined_objective(gradient[0]["final_F"], G, 1.0, 1e4),
+            "weights": [1.0, 1e4],
+        },
+        "iterative": iterative,
+    }
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    if figures:
+        from agents.coverage import figures as fig
+
+        fig.gradient_paths(out / "gradient_paths.png", g, values, gradient_runs, params.sensing.radius)
+        fig.model_snapshots(out / "rhat_gradient_robot1.png", g, gradient_runs[0].snapshots, robot=0, title="R-hat of robot 1, local gradient")
+        fig.model_snapshots(out / "rhat_F3.png", g, run3.snapshots, robot=0, title="R-hat, F3 exploration")
+        fig.exploration_paths(out / "exploration_paths.png", g, tess, {"F2": run2, "F3": run3})
+        fig.visit_graph(out / "visit_graph.png", tess, {"F2": (f2, edges2), "F3": (f3, edges3)})
+        fig.visited_over_time(out / "visited_cells.png", {"F2": seen2, "F3": seen3}, len(tess.areas), t_star)
+        fig.lloyd_cells(out / "lloyd.png", lloyd_z, lloyd)
+        fig.mixed(out / "mixed.png", g, model, residual, sites)
+    return metrics
+
+
+def format_table(metrics: dict) -> str:
+    gr, f2, f3, ll = metrics["gradient"], metrics["F2"], metrics["F3"], metrics["lloyd"]
+    lines = ["coverage (thesis §6.3)", ""]
+    for i, c in enumerate(gr["configurations"]):
+        ends = ", ".join(f"({x:.3f}, {y:.3f})" for x, y in c["converged_to"])
+        lines.append(f"gradient config {i + 1}: stops at {ends}   F = {c['final_F']:.4f}   reached (0.8, 0.8): {c['reached_global']}")
+    lines.append("")
+    lines.append(f"{'':6}{'cells':>7}{'all visited at':>16}{'travel (m)':>12}{'total (m)':>11}{'cell changes':>14}")
+    for name, m in (("F2", f2), ("F3", f3)):
+        travel = "-" if m["travel"] is None else f"{m['travel']:.2f}"
+        lines.append(f"{name:6}{m['cells']:>7}{str(m['all_visited_at']):>16}{travel:>12}{m['total_travel']:>11.2f}{m['cell_changes']:>14}")
+    lines.append(f"Proposition 5.4.1 bound t* = {metrics['bound_t_star']:.0f} iterations (R-bar = {metrics['R_bar']:.3f})")
+    lines.append("")
+    ref = metrics["lloyd_reference"]
+    lines.append("Lloyd, uniform unit square: " + "  ".join(f"N={n}: N*H={v:.4f}" for n, v in ll.items()))
+    lines.append(f"  square lattice 1/6 = {ref['square_lattice']:.4f}, hexagonal bound = {ref['hexagonal_bound']:.4f}")
+    mx, cm = metrics["mixed"], metrics["communication"]
+    lines.append(f"mixed: {len(mx['static_sensors'])} static sensors, min coverage of R-hat > {mx['R_MIN']}: {mx['min_coverage_informative']:.3f} (C_th {mx['C_th']})")
+    lines.append(f"communication: G = {cm['G']:.3e} J, J = F - 1e4 G = {cm['J']:.4f}")
+    it = metrics["iterative"]
+    lines.append("iterative update: " + "; ".join(
+        f"t={e['t']}: model err {e['model_error']:.3f}, F {e['F_updated']:.3f}" + ("" if e["F_stale"] is None else f" (stale {e['F_stale']:.3f})")
+        for e in it))
+    return "\n".join(lines)

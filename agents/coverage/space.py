@@ -1,0 +1,163 @@
+"""The mission space Omega (a polygon, optionally with polygonal obstacles) and its grid.
+
+Non-convex spaces are discretized as in Durham et al. (thesis §5.3.4): a uniform grid whose
+cells are free or blocked; integrals over Omega become sums over free cells.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+
+def _polygon(vertices: Sequence[Sequence[float]], name: str) -> np.ndarray:
+    array = np.asarray(vertices, dtype=float)
+    if array.ndim != 2 or array.shape[1] != 2 or len(array) < 3:
+        raise ValueError(f"{name} must be a (K >= 3, 2) array of vertices, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} has non-finite vertices")
+    if abs(polygon_area(array)) <= 0.0:
+        raise ValueError(f"{name} has zero area")
+    return array
+
+
+def polygon_area(vertices: np.ndarray) -> float:
+    """Signed shoelace area of a (K, 2) polygon."""
+    x, y = vertices[:, 0], vertices[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def inside_polygon(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """Even-odd ray casting: (M, 2) points, (K, 2) vertices -> (M,) bool."""
+    x, y = points[:, 0][:, None], points[:, 1][:, None]
+    x0, y0 = vertices[:, 0][None, :], vertices[:, 1][None, :]
+    x1, y1 = np.roll(vertices[:, 0], -1)[None, :], np.roll(vertices[:, 1], -1)[None, :]
+    straddles = (y0 > y) != (y1 > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+    return np.count_nonzero(straddles & (x < x_cross), axis=1) % 2 == 1
+
+
+@dataclass(frozen=True)
+class MissionSpace:
+    """Omega: an outer polygon minus obstacle polygons."""
+
+    boundary: np.ndarray  # (K, 2)
+    obstacles: tuple[np.ndarray, ...] = ()
+
+    @classmethod
+    def polygon(cls, boundary: Sequence[Sequence[float]], obstacles: Sequence[Sequence[Sequence[float]]] = ()) -> "MissionSpace":
+        return cls(
+            _polygon(boundary, "boundary"),
+            tuple(_polygon(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)),
+        )
+
+    @classmethod
+    def unit_square(cls) -> "MissionSpace":
+        return cls.polygon(((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)))
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        (x0, y0), (x1, y1) = self.boundary.min(axis=0), self.boundary.max(axis=0)
+        return float(x0), float(y0), float(x1), float(y1)
+
+    @property
+    def diameter(self) -> float:
+        x0, y0, x1, y1 = self.bounds
+        return float(np.hypot(x1 - x0, y1 - y0))
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """(M, 2) -> (M,) bool: inside the boundary and outside every obstacle."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        inside = inside_polygon(points, self.boundary)
+        for obstacle in self.obstacles:
+            inside &= ~inside_polygon(points, obstacle)
+        return inside
+
+
+class Grid(NamedTuple):
+    """A uniform grid of square cells over the bounding box of Omega.
+
+    ``centres`` is (ny * nx, 2) in row-major order (row = y index); ``free`` (ny * nx,) marks the
+    cells of Omega. Flat index = iy * nx + ix.
+    """
+
+    origin: tuple[float, float]
+    spacing: float
+    shape: tuple[int, int]  # (ny, nx)
+    centres: np.ndarray
+    free: np.ndarray
+
+    @property
+    def cell_area(self) -> float:
+        return self.spacing**2
+
+    @property
+    def area(self) -> float:
+        """|Omega| as the grid sees it."""
+        return float(np.count_nonzero(self.free)) * self.cell_area
+
+    def cells_within(self, position: np.ndarray, radius: float) -> np.ndarray:
+        """Flat indices of the free cells whose centre is within ``radius`` of ``position``.
+
+        Works on an index window, so the cost is that of the disk, not of the grid.
+        """
+        (x0, y0), h, (ny, nx) = self.origin, self.spacing, self.shape
+        px, py = float(position[0]), float(position[1])
+        ix0 = max(int(np.floor((px - radius - x0) / h)), 0)
+        ix1 = min(int(np.ceil((px + radius - x0) / h)), nx - 1)
+        iy0 = max(int(np.floor((py - radius - y0) / h)), 0)
+        iy1 = min(int(np.ceil((py + radius - y0) / h)), ny - 1)
+        if ix1 < ix0 or iy1 < iy0:
+            return np.zeros(0, dtype=np.int64)
+        iy, ix = np.mgrid[iy0 : iy1 + 1, ix0 : ix1 + 1]
+        flat = (iy * nx + ix).ravel()
+        d2 = ((x0 + (ix.ravel() + 0.5) * h - px) ** 2) + ((y0 + (iy.ravel() + 0.5) * h - py) ** 2)
+        keep = (d2 <= radius * radius) & self.free[flat]
+        return flat[keep]
+
+    def cell_of(self, points: np.ndarray) -> np.ndarray:
+        """(M, 2) -> (M,) flat index of the cell holding each point (clamped to the grid)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        (x0, y0), h, (ny, nx) = self.origin, self.spacing, self.shape
+        ix = np.clip(np.floor((points[:, 0] - x0) / h).astype(np.int64), 0, nx - 1)
+        iy = np.clip(np.floor((points[:, 1] - y0) / h).astype(np.int64), 0, ny - 1)
+        return iy * nx + ix
+
+    def interpolate(self, values: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Bilinear interpolation of per-cell ``values`` (ny * nx,) at (M, 2) points.
+
+        Unknown cells (NaN) count as 0, so a map only ever under-estimates where it is blind.
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        (x0, y0), h, (ny, nx) = self.origin, self.spacing, self.shape
+        field = np.nan_to_num(np.asarray(values, dtype=float).reshape(ny, nx), nan=0.0)
+        u = np.clip((points[:, 0] - x0) / h - 0.5, 0.0, nx - 1.0)
+        v = np.clip((points[:, 1] - y0) / h - 0.5, 0.0, ny - 1.0)
+        i0 = np.minimum(np.floor(u).astype(np.int64), max(nx - 2, 0))
+        j0 = np.minimum(np.floor(v).astype(np.int64), max(ny - 2, 0))
+        i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
+        fu, fv = u - i0, v - j0
+        return (
+            field[j0, i0] * (1 - fu) * (1 - fv)
+            + field[j0, i1] * fu * (1 - fv)
+            + field[j1, i0] * (1 - fu) * fv
+            + field[j1, i1] * fu * fv
+        )
+
+
+def grid(space: MissionSpace, spacing: float) -> Grid:
+    """Discretize ``space`` into square cells of side ``spacing``; a cell is free if its centre is in Omega."""
+    if not spacing > 0 or not np.isfinite(spacing):
+        raise ValueError(f"spacing must be finite and > 0, got {spacing}")
+    x0, y0, x1, y1 = space.bounds
+    nx, ny = max(int(round((x1 - x0) / spacing)), 1), max(int(round((y1 - y0) / spacing)), 1)
+    if nx * ny > 50_000_000:
+        raise ValueError(f"spacing {spacing} gives {nx * ny} cells; use a coarser grid")
+    xs = x0 + (np.arange(nx) + 0.5) * spacing
+    ys = y0 + (np.arange(ny) + 0.5) * spacing
+    gx, gy = np.meshgrid(xs, ys)
+    centres = np.column_stack([gx.ravel(), gy.ravel()])
+    return Grid((x0, y0), float(spacing), (ny, nx), centres, space.contains(centres))

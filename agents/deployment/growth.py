@@ -1,0 +1,257 @@
+"""Grow a beacon network from the anchors with one placement strategy until Omega is covered.
+
+Strategies (each adds one beacon per step; every new beacon must be able to localize itself,
+see `Network.localize_at`):
+
+- "triangle_grid": the vertices of the equilateral-triangle grid with border beacons (Fig. 51),
+  aligned with the anchors, added nearest-first (the a-priori minimum-density pattern).
+- "random" (Bulusu et al., Algorithm 2): a uniformly random point of Omega.
+- "max" (Algorithm 3): the sample point of largest predicted variance.
+- "grid" (Bulusu et al.): the centre-most point of the square (side d_MAX / 2) of largest
+  cumulative predicted variance.
+- "algorithm4" / "algorithm5": self-configuring deployment. Each triangle's edge (A, B) opposite
+  C is a design task; A and B each design a candidate (`design.design`, A and B as designer in
+  turn) and agree on their average (`consensus`). Tasks run breadth-first from the anchors'
+  triangle; a new beacon D creates the tasks (A, D) opposite B and (D, B) opposite A.
+
+The baselines only consider points where a new beacon could localize itself (rejection for
+"random", next-best for "max" and "grid"); a point with variance inf counts as the cap.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents.deployment import consensus as cons
+from agents.deployment import params as P
+from agents.deployment import polygon as poly_
+from agents.deployment.design import design, singular_distance
+from agents.deployment.grid import triangle_grid
+from agents.deployment.network import Network
+from agents.deployment.quality import add_beacon_variance, placement_quality, point_variance
+
+STRATEGIES = ("triangle_grid", "random", "max", "grid", "algorithm4", "algorithm5")
+
+
+@dataclass
+class Config:
+    """Parameters of one growth run (defaults from `params`)."""
+
+    polygon: tuple = P.UNIT_SQUARE
+    anchors: tuple = P.ANCHORS
+    d_max: float = P.D_MAX
+    beacon_var: float = P.BEACON_VAR
+    bearing_var: float = P.BEARING_VAR
+    self_range: float = P.SELF_RANGE
+    separation: float = P.SEPARATION
+    per_side: int = P.GRID_POINTS
+    budget: int = P.BUDGET
+    threshold: float = P.GOOD_VARIANCE
+    cap: float = P.VARIANCE_CAP
+    loss: float = 0.2
+
+    def validated(self):
+        if self.d_max <= 0:
+            raise ValueError(f"d_max: must be > 0, got {self.d_max}")
+        if self.budget < 3:
+            raise ValueError(f"budget: must be >= 3, got {self.budget}")
+        return poly_.validate_polygon(self.polygon)
+
+
+@dataclass
+class Step:
+    """One added beacon: where, the candidates behind it, and the map after it."""
+
+    position: np.ndarray
+    candidates: np.ndarray  # (k, 2): the designers' own candidates (algorithms 4/5) or the point
+    designers: tuple = ()
+    triplet: tuple = ()  # designing triplet (algorithms 4/5)
+    singular_distance: float = np.nan
+    consensus_ticks: int = 0
+
+
+@dataclass
+class Growth:
+    """Result of one growth run."""
+
+    strategy: str
+    network: Network
+    points: np.ndarray
+    variance: np.ndarray
+    steps: list[Step] = field(default_factory=list)
+    history: list[np.ndarray] = field(default_factory=list)  # variance after each step
+    covered_at: int | None = None  # beacon count when Omega became covered
+
+    def metrics(self, cfg: Config, polygon: np.ndarray) -> dict:
+        inside = int(np.count_nonzero(poly_.contains(polygon, self.network.positions, 1e-9)))
+        q = placement_quality(self.variance, inside, poly_.area(polygon), cfg.threshold, cfg.cap)
+        return {
+            "beacons": len(self.network),
+            "U": q.U,
+            "mean_variance": q.mean_variance,
+            f"fraction_below_{cfg.threshold:g}": q.fraction_below,
+            "covered": q.covered,
+            "density": q.density,
+            "max_hops": int(self.network.hops.max()),
+            "beacons_for_coverage": self.covered_at,
+        }
+
+
+def grow(strategy: str, cfg: Config, seed: int, keep_history: bool = False, stop_when_covered: bool = True) -> Growth:
+    """Run `strategy` from the anchors until Omega's sample points all see >= 3 beacons (or budget)."""
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy: expected one of {STRATEGIES}, got {strategy!r}")
+    polygon = cfg.validated()
+    rng = np.random.default_rng(seed)
+    net = Network.from_anchors(cfg.anchors, cfg.beacon_var)
+    points = poly_.sample(polygon, cfg.per_side)
+    variance = point_variance(points, net.positions, net.covariances, cfg.bearing_var, cfg.d_max)
+    g = Growth(strategy, net, points, variance)
+    chooser = _CHOOSERS[strategy](cfg, polygon, rng)
+    while len(net) < cfg.budget:
+        if np.isfinite(g.variance).all():
+            if g.covered_at is None:
+                g.covered_at = len(net)
+            if stop_when_covered:
+                break
+        step = chooser(net, g.variance, points)
+        if step is None:
+            break
+        cov, tri = net.localize_at(step.position, cfg.bearing_var, cfg.self_range)
+        if cov is None:  # chooser promised a localizable point
+            raise AssertionError(f"{strategy}: chose a point where a beacon cannot localize itself")
+        k = net.add(step.position, cov, tri)
+        g.variance = add_beacon_variance(points, g.variance, net.positions, net.covariances, cfg.bearing_var, cfg.d_max, k)
+        g.steps.append(step)
+        if keep_history:
+            g.history.append(g.variance.copy())
+    if g.covered_at is None and np.isfinite(g.variance).all():
+        g.covered_at = len(net)
+    return g
+
+
+def _localizable(net: Network, point, cfg: Config) -> bool:
+    return net.localize_at(point, cfg.bearing_var, cfg.self_range)[0] is not None
+
+
+def _triangle_grid(cfg: Config, polygon, rng):
+    a = np.asarray(cfg.anchors, dtype=float)
+    angle = float(np.arctan2(*(a[1] - a[0])[::-1]))
+    beacons, _ = triangle_grid(polygon, cfg.d_max, origin=a[0], angle=angle)
+    taken = np.linalg.norm(beacons[:, None] - a[None], axis=-1).min(axis=1) < 1e-9
+    todo = list(beacons[~taken])
+
+    def choose(net: Network, variance, points):
+        # nearest to the network first, among the grid points that can localize now
+        order = np.argsort([np.min(np.linalg.norm(net.positions - p, axis=1)) for p in todo], kind="stable")
+        for i in order:
+            if _localizable(net, todo[i], cfg):
+                p = todo.pop(int(i))
+                return Step(p, p[None])
+        return None
+
+    return choose
+
+
+def _random(cfg: Config, polygon, rng):
+    lo, hi = polygon.min(axis=0), polygon.max(axis=0)
+
+    def choose(net, variance, points):
+        for _ in range(10_000):
+            p = lo + rng.random(2) * (hi - lo)
+            if poly_.contains(polygon, p[None])[0] and _localizable(net, p, cfg):
+                return Step(p, p[None])
+        return None
+
+    return choose
+
+
+def _ranked(cfg: Config, order_fn):
+    gap = 1.0 / cfg.per_side  # one sample spacing: never stack a beacon on a taken point
+
+    def choose(net, variance, points):
+        for p in order_fn(np.minimum(variance, cfg.cap), points):
+            if np.min(np.linalg.norm(net.positions - p, axis=1)) < gap:
+                continue
+            if _localizable(net, p, cfg):
+                return Step(np.array(p), np.array(p)[None])
+        return None
+
+    return choose
+
+
+def _max(cfg: Config, polygon, rng):
+    def order(sat, points):
+        tie = rng.random(len(sat))  # equal maxima (e.g. uncovered points) in a seeded random order
+        return points[np.lexsort((tie, -sat))]
+
+    return _ranked(cfg, order)
+
+
+def _grid(cfg: Config, polygon, rng):
+    side = cfg.d_max / 2
+    lo = polygon.min(axis=0)
+
+    def order(sat, points):
+        cell = np.floor((points - lo) / side).astype(int)
+        keys, inv = np.unique(cell, axis=0, return_inverse=True)
+        cumulative = np.bincount(inv.ravel(), weights=sat)
+        tie = rng.random(len(keys))
+        centres = lo + (keys + 0.5) * side
+        for c in np.lexsort((tie, -cumulative)):
+            if poly_.contains(polygon, centres[c][None])[0]:
+                yield centres[c]
+
+    return _ranked(cfg, order)
+
+
+def _self_configuring(algorithm: int):
+    def make(cfg: Config, polygon, rng):
+        tasks: deque = deque([(0, 1, 2), (1, 2, 0), (2, 0, 1)])
+
+        def choose(net: Network, variance, points):
+            while tasks:
+                ia, ib, ic = tasks.popleft()
+                own = []
+                for me, partner in ((ia, ib), (ib, ia)):
+                    tri = net.positions[[me, partner, ic]]
+                    d = design(
+                        tri, net.covariances[[me, partner, ic]], net.positions, polygon, cfg.d_max,
+                        cfg.bearing_var, cfg.separation, algorithm,
+                    )
+                    own.append(d.position)
+                if any(p is None for p in own):
+                    continue
+                states = [cons.start(ia, ib, own[0]), cons.start(ib, ia, own[1])]
+                states, trace, _ = cons.simulate(states, cons.step, cfg.loss, rng, P.CONSENSUS_TICKS)
+                if not all(s.done for s in states):
+                    tasks.append((ia, ib, ic))  # retry later: the link was too lossy this time
+                    continue
+                agreed = np.asarray(states[0].decided)
+                if not _localizable(net, agreed, cfg):
+                    continue
+                new = len(net)
+                tasks.append((ia, new, ib))
+                tasks.append((new, ib, ia))
+                tri = net.positions[[ia, ib, ic]]
+                return Step(
+                    agreed, np.asarray(own), (ia, ib), (ia, ib, ic), singular_distance(agreed, tri), len(trace) - 1
+                )
+            return None
+
+        return choose
+
+    return make
+
+
+_CHOOSERS = {
+    "triangle_grid": _triangle_grid,
+    "random": _random,
+    "max": _max,
+    "grid": _grid,
+    "algorithm4": _self_configuring(4),
+    "algorithm5": _self_configuring(5),
+}

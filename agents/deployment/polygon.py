@@ -1,0 +1,142 @@
+"""Polygonal mission spaces Omega: validation, membership, sampling.
+
+Polygons are `(K, 2)` arrays of vertices (not repeating the first), returned counter-clockwise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def validate_polygon(vertices, name: str = "polygon") -> np.ndarray:
+    """Check that `vertices` is a simple polygon; return it as a counter-clockwise `(K, 2)` array.
+
+    Raises ValueError naming `name` for fewer than 3 vertices, non-finite coordinates, zero
+    area, repeated vertices or crossing edges.
+    """
+    p = np.asarray(vertices, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
+        raise ValueError(f"{name}: needs at least 3 vertices as a (K, 2) array, got shape {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError(f"{name}: vertices must be finite")
+    k = len(p)
+    edges = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
+    if np.any(edges <= 0):
+        raise ValueError(f"{name}: repeated consecutive vertex")
+    signed = _signed_area(p)
+    if abs(signed) <= 1e-12 * max(1.0, float(np.ptp(p)) ** 2):
+        raise ValueError(f"{name}: zero area")
+    for i in range(k):
+        a, b = p[i], p[(i + 1) % k]
+        for j in range(i + 1, k):
+            if j == i or (j + 1) % k == i or j == (i + 1) % k:
+                continue  # adjacent edges share a vertex
+            if _segments_intersect(a, b, p[j], p[(j + 1) % k]):
+                raise ValueError(f"{name}: not simple (edge {i} crosses edge {j})")
+    return p if signed > 0 else p[::-1].copy()
+
+
+def _signed_area(p: np.ndarray) -> float:
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _segments_intersect(a, b, c, d) -> bool:
+    def orient(p, q, r):
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+
+    def on_segment(p, q, r):
+        return min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(p[1], q[1])
+
+    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+    if (o1 > 0) != (o2 > 0) and (o3 > 0) != (o4 > 0) and o1 * o2 < 0 and o3 * o4 < 0:
+        return True
+    return (
+        (o1 == 0 and on_segment(a, b, c))
+        or (o2 == 0 and on_segment(a, b, d))
+        or (o3 == 0 and on_segment(c, d, a))
+        or (o4 == 0 and on_segment(c, d, b))
+    )
+
+
+def area(polygon: np.ndarray) -> float:
+    """Area of a (validated) polygon, m^2."""
+    return abs(_signed_area(np.asarray(polygon, dtype=float)))
+
+
+def distance_to_boundary(polygon: np.ndarray, points) -> np.ndarray:
+    """Euclidean distance of `points (..., 2)` to the polygon's edges, `(...)`."""
+    poly = np.asarray(polygon, dtype=float)
+    pts = np.asarray(points, dtype=float)
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    ab = b - a
+    rel = pts[..., None, :] - a  # (..., K, 2)
+    t = np.clip(np.sum(rel * ab, axis=-1) / np.sum(ab * ab, axis=-1), 0.0, 1.0)
+    closest = a + t[..., None] * ab
+    return np.min(np.linalg.norm(pts[..., None, :] - closest, axis=-1), axis=-1)
+
+
+def contains(polygon: np.ndarray, points, tolerance: float = 1e-12) -> np.ndarray:
+    """Whether each of `points (..., 2)` lies inside the polygon or on its boundary, `(...)` bool.
+
+    Even-odd ray casting; points within `tolerance` of an edge count as inside.
+    """
+    poly = np.asarray(polygon, dtype=float)
+    pts = np.asarray(points, dtype=float)
+    x, y = pts[..., 0, None], pts[..., 1, None]
+    x0, y0 = poly[:, 0], poly[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    straddles = (y0 > y) != (y1 > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+    inside = np.count_nonzero(straddles & (x < x_cross), axis=-1) % 2 == 1
+    return inside | (distance_to_boundary(poly, pts) <= tolerance)
+
+
+def sample(polygon: np.ndarray, per_side: int) -> np.ndarray:
+    """Cell centres of a `per_side` x `per_side` lattice over the bounding box that lie in Omega.
+
+    Returns `(M, 2)`, rows ordered by y then x (a raster, so it reshapes to the map when the
+    polygon fills its box).
+    """
+    if per_side < 1:
+        raise ValueError(f"per_side: must be >= 1, got {per_side}")
+    xs, ys = axes(polygon, per_side)
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=-1)
+    return pts[contains(polygon, pts)]
+
+
+def axes(polygon: np.ndarray, per_side: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cell-centre coordinates `(W,)`, `(H,)` of the sampling lattice of `sample`."""
+    poly = np.asarray(polygon, dtype=float)
+    lo, hi = poly.min(axis=0), poly.max(axis=0)
+    step = (hi - lo) / per_side
+    xs = lo[0] + step[0] * (np.arange(per_side) + 0.5)
+    ys = lo[1] + step[1] * (np.arange(per_side) + 0.5)
+    return xs, ys
+
+
+def boundary_points(polygon: np.ndarray, spacing: float) -> np.ndarray:
+    """Points along every edge at most `spacing` apart, vertices included, `(P, 2)`."""
+    poly = np.asarray(polygon, dtype=float)
+    out = []
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
+        t = np.arange(n)[:, None] / n
+        out.append(a + t * (b - a))
+    return np.concatenate(out)
+
+
+def project(polygon: np.ndarray, points) -> np.ndarray:
+    """Closest point of the polygon's boundary to each of `points (M, 2)`, `(M, 2)`."""
+    poly = np.asarray(polygon, dtype=float)
+    pts = np.asarray(points, dtype=float)
+    a = poly
+    ab = np.roll(poly, -1, axis=0) - a
+    rel = pts[:, None, :] - a
+    t = np.clip(np.sum(rel * ab, axis=-1) / np.sum(ab * ab, axis=-1), 0.0, 1.0)
+    closest = a + t[..., None] * ab  # (M, K, 2)
+    k = np.argmin(np.linalg.norm(pts[:, None, :] - closest, axis=-1), axis=1)
+    return closest[np.arange(len(pts)), k]
