@@ -5,7 +5,12 @@ with covariance Q = G Sigma_u G^T; the observation, when there is one, is the To
 first-order covariance (``total_covariance``) as R_v(k). A step without an observation is a pure
 prediction (the arrival indicator gamma_k = 0 in Sinopoli et al.). Observations are
 Mahalanobis-gated so that triangulations near the beacons' circle, whose linearized covariance
-understates their error, are rejected.
+understates their error, are rejected. A gate alone has a failure mode: after an unmodelled
+odometry error (wheel slip) the filter is confidently wrong and would reject every good
+observation from then on. So ``reset_after`` consecutive rejected observations that agree with
+each other (each consistent with the previous one carried forward by the odometry) re-initialize
+the filter on the latest (x = z, P = R): a lost filter recovers, while outliers — which near the
+singular circle scatter wildly and do not agree with each other — are still rejected.
 
 Triggers decide whether to ask for an observation at all: the thesis's rule on the true error
 (:func:`error_trigger`, a comparison only: a robot never knows its true error) and the practical
@@ -43,9 +48,14 @@ class IntermittentEKF(ExtendedKalmanFilter):
     P0 : (3, 3) initial covariance.
     odometry_var : (2, 2) covariance of the measured (v, omega), or a scalar variance of v alone.
     gate : Mahalanobis gate on the innovation (chi-square, 3 dof); ``None`` disables gating.
+    reset_after : consecutive gated-out observations after which the filter re-initializes on the
+        observation; ``None`` never resets.
+
+    Attributes ``rejections`` (consecutive) and ``resets`` (total) count the gate's decisions.
     """
 
-    def __init__(self, pose0: np.ndarray, P0: np.ndarray, odometry_var, gate: float | None = GATE_99) -> None:
+    def __init__(self, pose0: np.ndarray, P0: np.ndarray, odometry_var, gate: float | None = GATE_99,
+                 reset_after: int | None = 3) -> None:
         super().__init__(dim_x=3, dim_z=3)
         self.x = as_array(pose0, "pose0", trailing=(3,)).reshape(3).copy()
         P0 = as_array(P0, "P0", trailing=(3, 3))
@@ -60,8 +70,14 @@ class IntermittentEKF(ExtendedKalmanFilter):
         if np.any(np.diag(q) < 0):
             raise ValueError("odometry_var: variances must be >= 0")
         self.odometry_var = q
+        if reset_after is not None and reset_after < 1:
+            raise ValueError(f"reset_after: must be >= 1 or None, got {reset_after}")
         self.gate = gate
+        self.reset_after = reset_after
+        self.rejections = 0
+        self.resets = 0
         self._u = (0.0, 0.0, 0.0)
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None  # last rejected (z, R), carried forward
 
     def predict_x(self, u=0) -> None:
         v, omega, dt = self._u
@@ -73,6 +89,10 @@ class IntermittentEKF(ExtendedKalmanFilter):
         self.F = f
         self.Q = g @ self.odometry_var @ g.T
         self._u = (float(v), float(omega), float(dt))
+        if self._pending is not None:
+            z, r = self._pending
+            fz, gz = unicycle_jacobian(z, v, omega, dt)
+            self._pending = (unicycle(z, v, omega, dt), fz @ r @ fz.T + gz @ self.odometry_var @ gz.T)
         super().predict()
 
     def mahalanobis2(self, z: np.ndarray, R: np.ndarray) -> float:
@@ -81,11 +101,32 @@ class IntermittentEKF(ExtendedKalmanFilter):
         return float(y @ np.linalg.solve(self.P + R, y))
 
     def update(self, z: np.ndarray, R: np.ndarray) -> bool:  # type: ignore[override]
-        """Fuse an observed pose z (3,) with covariance R (3, 3); False if gated out (no change)."""
+        """Fuse an observed pose z (3,) with covariance R (3, 3).
+
+        Returns False if the gate rejected it (state unchanged), True if it was fused or, on the
+        ``reset_after``-th consecutive rejection, taken as the new state.
+        """
         z = as_array(z, "z", trailing=(3,)).reshape(3)
         R = as_array(R, "R", trailing=(3, 3))
         if self.gate is not None and not self.mahalanobis2(z, R) <= self.gate:
-            return False
+            agrees = False
+            if self._pending is not None:
+                pz, pr = self._pending
+                y = _residual(z, pz)
+                agrees = bool(y @ np.linalg.solve(pr + R, y) <= self.gate)
+            self.rejections = self.rejections + 1 if agrees else 1
+            self._pending = (z.copy(), R.copy())
+            if self.reset_after is None or self.rejections < self.reset_after:
+                return False
+            self.x = z.copy()
+            self.x[2] = wrap_angle(self.x[2])
+            self.P = R.copy()
+            self.rejections = 0
+            self._pending = None
+            self.resets += 1
+            return True
+        self.rejections = 0
+        self._pending = None
         super().update(z, HJacobian=lambda x: _H, Hx=lambda x: x, R=R, residual=_residual)
         self.x = np.asarray(self.x, dtype=float).reshape(3)
         self.x[2] = wrap_angle(self.x[2])

@@ -66,12 +66,35 @@ def test_nees_inside_the_95_percent_band_with_an_observation_each_step():
 
 
 def test_gate_rejects_an_outlier_and_leaves_the_state_unchanged():
-    ekf = IntermittentEKF(np.zeros(3), np.eye(3) * 1e-4, 0.01)
+    ekf = IntermittentEKF(np.zeros(3), np.eye(3) * 1e-4, 0.01, reset_after=None)
     x, p = ekf.x.copy(), ekf.P.copy()
     assert not ekf.update(np.array([1.0, 1.0, 0.0]), np.eye(3) * 1e-4)
     np.testing.assert_array_equal(ekf.x, x)
     np.testing.assert_array_equal(ekf.P, p)
     assert ekf.update(np.array([0.01, 0.0, 0.0]), np.eye(3) * 1e-4)
+
+
+def test_lost_filter_reinitializes_after_consecutive_rejections_but_one_outlier_does_not():
+    ekf = IntermittentEKF(np.zeros(3), np.eye(3) * 1e-4, 0.01, reset_after=3)
+    far = np.array([0.3, 0.0, 0.0])  # e.g. the truth after wheel slip fooled the odometry
+    r = np.eye(3) * 1e-4
+    assert not ekf.update(far, r)
+    assert ekf.update(np.array([0.001, 0.0, 0.0]), r)  # a consistent one clears the count
+    assert not ekf.update(far, r) and not ekf.update(far, r)
+    assert ekf.update(far, r)  # three rejected observations that agree: the filter was lost
+    assert ekf.resets == 1
+    np.testing.assert_array_equal(ekf.x, far)
+    np.testing.assert_array_equal(ekf.P, r)
+
+
+def test_scattered_outliers_never_reset():
+    rng = np.random.default_rng(0)
+    ekf = IntermittentEKF(np.zeros(3), np.eye(3) * 1e-4, 0.01, reset_after=3)
+    r = np.eye(3) * 1e-4
+    for _ in range(20):
+        ekf.predict(0.0, 0.0, 0.1)
+        assert not ekf.update(np.array([*rng.uniform(0.5, 3.0, 2) * rng.choice([-1, 1], 2), 0.0]), r)
+    assert ekf.resets == 0
 
 
 def test_heading_residual_wraps():
