@@ -17,7 +17,7 @@ from launcher import scenario as scn
 
 
 class BeaconBehaviour:
-    """One beacon's per-tick logic: reply to every delivered request, publish its belief at tick 0."""
+    """One beacon's per-tick logic: answer each delivered request naming it, publish its belief at tick 0."""
 
     kind = "beacon"
     needs_sense = False
@@ -30,7 +30,8 @@ class BeaconBehaviour:
     def step(self, tick: int, sim_ns: int, sense: Sense | None, received: list[Radio]) -> lockstep.StepResult:
         askers: list[str] = []
         for message in received:
-            if isinstance(message.body, PositionRequest) and message.src not in askers:
+            body = message.body
+            if isinstance(body, PositionRequest) and self.beacon.id in body.wanted and message.src not in askers:
                 askers.append(message.src)
         reply = PositionReply(position=self.belief, variance=self.beacon.variance)
         state = None

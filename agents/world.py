@@ -3,8 +3,10 @@
 :class:`World` is the pure part (numpy in, numpy out, its own seeded RNG): unicycle
 integration of the robots' commanded wheel speeds, noisy odometry and bearings, the
 Gilbert-Elliott state and the per-tick link rows. :func:`main` is the process around it: it
-runs the lockstep clock (publish sense, links, truth, then ``Tick(k)``; wait for every live
-agent's ``Done(k)``; a vanished liveliness token or a missed deadline removes an agent).
+runs the lockstep clock (publish the ``links`` rows, sense readings and truth of tick k, then
+``Tick(k)``; wait for the ``Done(k)`` of every agent expected at k — robots always, beacons when
+the radio needs them; a vanished liveliness token or a missed deadline removes an agent, and
+that is recorded on ``control/crashed`` / ``control/stalled``).
 """
 
 from __future__ import annotations
@@ -17,9 +19,10 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 
+import msgspec
 import numpy as np
 
-from agents.localization.geometry import bearings_to, wrap_angle
+from agents.localization import bearings_to, unicycle, wheel_speeds_to_unicycle, wrap_angle
 from bus import channel, keys, lockstep
 from bus.messages import Bearing, Control, Done, Hello, Links, Sense, Stats, Tick, Truth
 from launcher import scenario as scn
@@ -28,37 +31,6 @@ from launcher import scenario as scn
 STALL_S = 60.0
 #: Wall seconds the world waits for every agent's ``Hello`` before it starts without the missing ones.
 HELLO_S = 120.0
-
-
-def _localization():
-    """The localization library's motion model (imported late: it may still be landing)."""
-    from agents import localization
-
-    return localization
-
-
-def unicycle_step(pose: np.ndarray, v: np.ndarray, omega: np.ndarray, dt: float) -> np.ndarray:
-    """Poses (R, 3) after one tick of (v, omega) (R,) — the library's unicycle (Eq. 27/29)."""
-    loc = _localization()
-    if hasattr(loc, "unicycle"):
-        return np.asarray(loc.unicycle(pose, v, omega, dt), dtype=float)
-    # Until the library lands: exact arc integration.
-    x, y, theta = pose[:, 0], pose[:, 1], pose[:, 2]
-    turn = omega * dt
-    straight = np.abs(turn) < 1e-9
-    safe = np.where(straight, 1.0, omega)
-    nx = np.where(straight, x + v * dt * np.cos(theta), x + v / safe * (np.sin(theta + turn) - np.sin(theta)))
-    ny = np.where(straight, y + v * dt * np.sin(theta), y - v / safe * (np.cos(theta + turn) - np.cos(theta)))
-    return np.stack([nx, ny, wrap_angle(theta + turn)], axis=-1)
-
-
-def wheels_to_unicycle(w_right: float, w_left: float, wheel_radius: float, axle: float) -> tuple[float, float]:
-    """(v, omega) of a differential drive from its wheel speeds (rad/s)."""
-    loc = _localization()
-    if hasattr(loc, "wheel_speeds_to_unicycle"):
-        v, omega = loc.wheel_speeds_to_unicycle(w_right, w_left, wheel_radius, axle)
-        return float(v), float(omega)
-    return wheel_radius * (w_right + w_left) / 2.0, wheel_radius * (w_right - w_left) / axle
 
 
 class World:
@@ -87,13 +59,13 @@ class World:
         for i, robot in enumerate(self.robots):
             command = commands.get(robot.id)
             if command is not None:
-                v[i], omega[i] = wheels_to_unicycle(command[0], command[1], robot.wheel_radius, robot.axle)
+                v[i], omega[i] = wheel_speeds_to_unicycle(command[0], command[1], robot.wheel_radius, robot.axle)
         # Fixed draw order (robots in file order) keeps the run a function of the seed.
         motion_noise = self.rng.standard_normal((len(self.robots), 2))
         v = v + motion_noise[:, 0] * np.sqrt([r.motion_speed_noise for r in self.robots])
         omega = omega + motion_noise[:, 1] * np.sqrt([r.motion_turn_noise for r in self.robots])
         if len(self.robots):
-            self.poses = unicycle_step(self.poses, v, omega, self.scenario.dt)
+            self.poses = unicycle(self.poses, v, omega, self.scenario.dt)
         self.executed = np.stack([v, omega], axis=-1)
         self.tick += 1
         self.table = self.link_model.step(self.tick, self.positions())
@@ -111,43 +83,54 @@ class World:
     # ------------------------------------------------------------------ sensing
 
     def sense(self, sim_ns: int) -> list[Sense]:
-        """Each robot's odometry of the last step and bearings to the beacons it sees, with noise."""
+        """Each robot's odometry of the last step and bearings to the beacons it sees, with noise.
+
+        Odometry: executed (v, omega) + N(0, speed_noise), N(0, turn_noise); bearings: true
+        bearing + N(0, bearing_var), for beacons within sensor range and |bearing| <= fov / 2.
+        """
         sensors = self.scenario.sensors
-        out = []
-        bearings = bearings_to(self.poses, np.broadcast_to(self.beacons, (len(self.robots), *self.beacons.shape)))
+        n_robots, n_beacons = len(self.robots), len(self.beacon_ids)
+        true = bearings_to(self.poses, np.broadcast_to(self.beacons, (n_robots, n_beacons, 2)))
         distances = np.hypot(
             self.beacons[None, :, 0] - self.poses[:, None, 0], self.beacons[None, :, 1] - self.poses[:, None, 1]
         )
+        visible = (distances <= sensors.range) & (np.abs(true) <= sensors.fov / 2.0 + 1e-12)
+        # One fixed-shape draw per tick keeps the stream a function of the seed alone.
+        odometry_noise = self.rng.standard_normal((n_robots, 2))
+        angle_noise = self.rng.standard_normal((n_robots, n_beacons)) * math.sqrt(sensors.bearing_var)
+        measured = wrap_angle(true + angle_noise).tolist()
+        order = sorted(range(n_beacons), key=lambda j: self.beacon_ids[j])
+        out = []
         for i, robot in enumerate(self.robots):
             odometry = None
-            noise = self.rng.standard_normal(2)
             if self.tick > 0:
                 v, omega = self.executed[i]
                 odometry = (
-                    float(v + noise[0] * math.sqrt(robot.speed_noise)),
-                    float(omega + noise[1] * math.sqrt(robot.turn_noise)),
+                    float(v + odometry_noise[i, 0] * math.sqrt(robot.speed_noise)),
+                    float(omega + odometry_noise[i, 1] * math.sqrt(robot.turn_noise)),
                 )
-            visible = (distances[i] <= sensors.range) & (np.abs(bearings[i]) <= sensors.fov / 2.0 + 1e-12)
-            angle_noise = self.rng.standard_normal(len(self.beacon_ids)) * math.sqrt(sensors.bearing_var)
-            readings = [
-                Bearing(beacon=b, angle=float(wrap_angle(bearings[i, j] + angle_noise[j])))
-                for j, b in enumerate(self.beacon_ids)
-                if visible[j]
-            ]
-            readings.sort(key=lambda r: r.beacon)
+            row, seen = measured[i], visible[i]
+            readings = [Bearing(beacon=self.beacon_ids[j], angle=row[j]) for j in order if seen[j]]
             out.append(Sense(sim_ns=sim_ns, tick=self.tick, agent=robot.id, odometry=odometry, bearings=readings))
         return out
 
     # ------------------------------------------------------------------ radio links
 
-    def link_rows(self, senders: Mapping[str, Sequence[str]], sim_ns: int) -> dict[str, Links]:
-        """``links/<receiver>`` rows of this tick: for each receiver, those of the wanted senders
-        that are in radio range (the others are out of range by omission)."""
+    def link_rows(
+        self, pending: Mapping[str, Sequence[tuple[str, int]]], sim_ns: int, final: bool = False
+    ) -> dict[str, Links]:
+        """``links/<receiver>`` rows of this tick: for each receiver in ``pending`` (receiver ->
+        transmissions ``[(src, seq), ...]`` to decide, possibly none), those transmissions in
+        canonical order and the links to their senders in radio range (the others are out of range)."""
         out: dict[str, Links] = {}
-        for receiver, wanted in senders.items():
+        for receiver in sorted(pending):
+            messages = sorted(set(pending[receiver]))
+            if not messages:
+                out[receiver] = Links(sim_ns=sim_ns, tick=self.tick, agent=receiver, messages=[], links={}, final=final)
+                continue
             row = self.table[receiver]
-            entries = {src: row[src] for src in wanted if src in row}
-            out[receiver] = Links(sim_ns=sim_ns, tick=self.tick, agent=receiver, links=entries)
+            links = {src: row[src] for src in sorted({src for src, _ in messages}) if src in row}
+            out[receiver] = Links(sim_ns=sim_ns, tick=self.tick, agent=receiver, messages=messages, links=links, final=final)
         return out
 
 
@@ -216,11 +199,13 @@ def _serve(bus, s: scn.Scenario, realtime: bool, stall_s: float, stop: threading
     for agent in ids:
         if agent not in hello:
             bus.publish(keys.CONTROL, "stalled", Control(sim_ns=0, verb="stalled", process=agent, detail="no hello"))
+    robots = set(scn.agent_ids(s, "robot"))
 
     last = scn.n_ticks(s)
     high_water: dict[str, int] = {}
-    previous: dict[str, int] = {}
     commands: dict[str, tuple[float, float] | None] = {}
+    wake: dict[str, int] = {}  # passive agent -> tick a delayed message falls due for it
+    pending: dict[str, list[tuple[str, int]]] = {}  # receiver -> transmissions it decides next tick
     started = time.monotonic()
     sim_ns = 0
     try:
@@ -228,42 +213,67 @@ def _serve(bus, s: scn.Scenario, realtime: bool, stall_s: float, stop: threading
             if tick > 0:
                 world.advance(commands)
             sim_ns = scn.tick_time_ns(s, tick)
+            final = tick >= last
+            # Robots act every tick; a beacon only when the radio or its held messages need it.
+            if tick == 0 or final:
+                expected = list(live)
+            else:
+                expected = [a for a in live if a in robots or a in pending or wake.get(a, tick + 1) <= tick]
+            # A beacon's row is its wake-up: every expected beacon gets one, even with no messages.
+            wanted = {a: pending.get(a, []) for a in expected if a not in robots or pending.get(a)}
+            rows = world.link_rows(wanted, sim_ns, final)
+            pending = {}
+            for receiver, row in rows.items():
+                bus.publish(keys.LINKS, receiver, row)
             for message in world.sense(sim_ns):
                 if message.agent in live:
+                    message = msgspec.structs.replace(message, row=message.agent in rows, final=final)
                     bus.publish(keys.SENSE, message.agent, message)
             for message in world.truth(sim_ns):
                 bus.publish(keys.TRUTH, message.id, message)
-            wanted = {r: new for r in live if (new := lockstep.new_senders(high_water, previous, r))}
-            if wanted:
-                for receiver, row in world.link_rows(wanted, sim_ns).items():
-                    bus.publish(keys.LINKS, receiver, row)
-            final = tick >= last
-            bus.publish(keys.CLOCK, None, Tick(sim_ns=sim_ns, tick=tick, high_water=dict(high_water), live=list(live), final=final))
-            # Wait for every live agent's Done(tick).
+            row_list = list(rows)
+            bus.publish(
+                keys.CLOCK,
+                None,
+                Tick(sim_ns=sim_ns, tick=tick, high_water=dict(high_water), expected=sorted(expected), rows=row_list, final=final),
+            )
+            # Wait for every expected agent's Done(tick).
             done.clear()
             waiting_since = time.monotonic()
             while not stop.is_set():
                 with gone_lock:
-                    dead = [a for a in live if a in gone and a not in done]
+                    vanished = [a for a in live if a in gone]
+                if vanished:
+                    # A finished agent's Done precedes its token's end on the wire: take what has
+                    # arrived before calling anyone crashed.
+                    pump(0.0)
+                dead = [a for a in vanished if a not in done]
                 for agent in dead:
                     live.remove(agent)
+                    gone.discard(agent)
                     bus.publish(keys.CONTROL, "crashed", Control(sim_ns=sim_ns, verb="crashed", process=agent, detail=f"liveliness lost at tick {tick}"))
-                if all(a in done for a in live):
+                if all(a in done for a in expected if a in live):
                     break
                 if time.monotonic() - waiting_since > stall_s:
-                    for agent in [a for a in live if a not in done]:
+                    for agent in [a for a in expected if a in live and a not in done]:
                         live.remove(agent)
                         bus.publish(keys.CONTROL, "stalled", Control(sim_ns=sim_ns, verb="stalled", process=agent, detail=f"no done for tick {tick} within {stall_s} s"))
                     break
                 pump(0.05)
             if stop.is_set():
                 break
-            previous = high_water
-            high_water = dict(previous)
-            for agent, message in done.items():
+            for agent, message in sorted(done.items()):
                 if message.high_water >= 0:
                     high_water[agent] = message.high_water
-            commands = {agent: message.command for agent, message in done.items()}
+                for seq, dst in message.sent:
+                    for receiver in (live if dst == "*" else [dst] if dst in live else []):
+                        if receiver != agent:
+                            pending.setdefault(receiver, []).append((agent, seq))
+                if message.wake is not None:
+                    wake[agent] = message.wake
+                else:
+                    wake.pop(agent, None)
+            commands = {agent: message.command for agent, message in done.items() if agent in robots}
             if final:
                 break
             tick += 1

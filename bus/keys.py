@@ -5,13 +5,15 @@ Everything a run publishes lives under ``swarm/<run>/``::
     swarm/<run>/clock                tick announcements (world -> all)            control plane
     swarm/<run>/sense/<agent>        sensor readings for one agent (world -> agent) control plane
     swarm/<run>/done/<agent>         agent finished a tick, with its commands       control plane
-    swarm/<run>/radio/<agent>        radio transmissions sent by <agent>           radio plane
-    swarm/<run>/drop/<agent>         channel decisions taken by receiver <agent>   control plane
+    swarm/<run>/radio/<agent>        radio broadcasts sent by <agent>              radio plane
+    swarm/<run>/radio/<agent>/<dst>  radio transmissions from <agent> to <dst>     radio plane
+    swarm/<run>/channel/<agent>      channel decisions taken by receiver <agent>   control plane
+    swarm/<run>/hello/<process>      a process announces itself (once, at start)   control plane
     swarm/<run>/state/<agent>        estimated state published by an agent         control plane
     swarm/<run>/truth/<agent>        ground truth of an agent (world)              control plane
     swarm/<run>/links/<agent>        one agent's row of the link table (world)     control plane
     swarm/<run>/stats/<process>      a process's final publish counters           control plane
-    swarm/<run>/control/<verb>       launcher commands (start, stop)               control plane
+    swarm/<run>/control/<verb>       stop (recorder finishes), crashed, stalled  control plane
     swarm/<run>/alive/<process>      liveliness tokens                            (not recorded)
     swarm/<run>/viz/...              visualization (Foxglove schemas)              control plane
 """
@@ -24,7 +26,10 @@ CLOCK = "clock"
 SENSE = "sense"
 DONE = "done"
 RADIO = "radio"
-DROP = "drop"
+CHANNEL = "channel"
+#: Former name of :data:`CHANNEL` (receiver-side channel decisions), kept for callers.
+DROP = CHANNEL
+HELLO = "hello"
 STATE = "state"
 TRUTH = "truth"
 LINKS = "links"
@@ -55,6 +60,18 @@ def key(run: str, kind: str, name: str | None = None) -> str:
     """The key of one kind, optionally for one agent or process: ``swarm/<run>/<kind>[/<name>]``."""
     base = f"{prefix(run)}/{kind}"
     return base if name is None else f"{base}/{check_name(name)}"
+
+
+def radio(run: str, src: str, dst: str = "*") -> str:
+    """Key of a transmission of ``src``: ``radio/<src>`` for a broadcast (``dst == "*"``), else
+    ``radio/<src>/<dst>`` (so that only the addressee, and the recorder, receive it)."""
+    base = key(run, RADIO, src)
+    return base if dst == "*" else f"{base}/{check_name(dst)}"
+
+
+def radio_to(run: str, receiver: str) -> list[str]:
+    """The key expressions a receiver subscribes: every broadcast and what is addressed to it."""
+    return [f"{prefix(run)}/{RADIO}/*", f"{prefix(run)}/{RADIO}/*/{check_name(receiver)}"]
 
 
 def wildcard(run: str, kind: str | None = None) -> str:

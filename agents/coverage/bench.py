@@ -35,7 +35,7 @@ def _uniform(points: np.ndarray) -> np.ndarray:
     return np.ones(len(points))
 
 
-def gradient_rows(sizes: tuple[int, ...], repeat: int, seed: int = 0) -> list[dict]:
+def gradient_rows(sizes: tuple[int, ...], repeat: int, seed: int = 0, dense_max_n: int = DENSE_GRADIENT_MAX_N) -> list[dict]:
     sensing = DEFAULT.sensing
     area_per_robot = (2.0 * sensing.radius) ** 2
     rows = []
@@ -55,7 +55,7 @@ def gradient_rows(sizes: tuple[int, ...], repeat: int, seed: int = 0) -> list[di
             # node x sensor evaluations of the local gradient: the cost model, free of timing noise
             "local_work_per_robot": nodes * (n + pairs) / n,
         }
-        if n <= DENSE_GRADIENT_MAX_N:
+        if n <= dense_max_n:
             dense = _best_time(lambda: dense_gradient(positions, _uniform, space, sensing), repeat)
             a = gradient_step(positions, _uniform, space, sensing)
             b = dense_gradient(positions, _uniform, space, sensing)
@@ -87,7 +87,7 @@ def lloyd_rows(sizes: tuple[int, ...], grids: tuple[int, ...], repeat: int, seed
 def run(quick: bool = False) -> dict:
     """Measure; ``quick`` uses small sizes (a few seconds)."""
     if quick:
-        gradient = gradient_rows((10, 30, 100), repeat=1)
+        gradient = gradient_rows((10, 30, 100), repeat=1, dense_max_n=30)
         lloyd = lloyd_rows((10, 100), (100,), repeat=1)
     else:
         gradient = gradient_rows((10, 30, 100, 300, 1000), repeat=3)
@@ -106,10 +106,10 @@ def run(quick: bool = False) -> dict:
 
 def format_table(result: dict) -> str:
     lines = ["gradient step (Eq. 37), fixed density: one robot per (2D)^2", ""]
-    lines.append(f"{'N':>6}{'local (ms)':>12}{'per robot (us)':>16}{'dense (ms)':>12}{'dense/local':>13}{'max |diff|':>12}")
+    lines.append(f"{'N':>6}{'local (ms)':>12}{'per robot (us)':>16}{'evals/robot':>13}{'dense (ms)':>12}{'dense/local':>13}{'max |diff|':>12}")
     for r in result["gradient"]:
         dense = f"{1e3 * r['dense_s']:>12.2f}{r['dense_over_local']:>13.1f}{r['max_abs_difference']:>12.1e}" if "dense_s" in r else f"{'-':>12}{'-':>13}{'-':>12}"
-        lines.append(f"{r['N']:>6}{1e3 * r['local_s']:>12.2f}{r['local_per_robot_us']:>16.1f}{dense}")
+        lines.append(f"{r['N']:>6}{1e3 * r['local_s']:>12.2f}{r['local_per_robot_us']:>16.1f}{r['local_work_per_robot']:>13.0f}{dense}")
     lines.append(
         f"per-robot cost, largest N / smallest N: time {result['local_per_robot_ratio_largest_to_smallest']:.2f}, "
         f"node-sensor evaluations {result['local_work_per_robot_ratio_largest_to_smallest']:.2f} (1 = linear in N)"

@@ -7,6 +7,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from agents.coverage.params import RadioEnergyParams, SensingParams
+from agents.coverage.sensing import detection_at_distance
 from agents.coverage.space import Grid
 
 
@@ -35,7 +36,7 @@ def data_rates(sensors: np.ndarray, density_values: np.ndarray, grid: Grid, sens
     rates = np.zeros(len(sensors))
     for i, s in enumerate(sensors):
         idx = grid.cells_within(s, sensing.radius)
-        p = sensing.p0 * np.exp(-sensing.lam * np.linalg.norm(grid.centres[idx] - s, axis=1))
+        p = detection_at_distance(np.linalg.norm(grid.centres[idx] - s, axis=1), sensing)
         rates[i] = bits_per_detection * float(np.sum(density_values[idx] * p)) * grid.cell_area
     return rates
 
@@ -66,3 +67,40 @@ def communication_cost(rates: np.ndarray, costs: np.ndarray) -> float:
 def combined_objective(coverage: float, communication: float, w1: float = 1.0, w2: float = 1.0) -> float:
     """J(s) = w1 F(s) - w2 G(s): coverage against the energy of reporting it."""
     return w1 * coverage - w2 * communication
+
+
+def direct_cost_gradient(position: np.ndarray, base: np.ndarray, params: RadioEnergyParams) -> np.ndarray:
+    """d c_i / d s_i for a direct link: c_i = E_tx(|s_i - b|) + E_rx, so n beta d^{n-2} (s_i - b). -> (2,)."""
+    delta = np.asarray(position, dtype=float) - np.asarray(base, dtype=float)
+    d = float(np.linalg.norm(delta))
+    if d == 0.0:
+        return np.zeros(2)
+    return params.n * params.beta * d ** (params.n - 2.0) * delta
+
+
+def combined_gradient(
+    position: np.ndarray,
+    neighbours: np.ndarray,
+    base: np.ndarray,
+    density,
+    space,
+    sensing: SensingParams,
+    energy: RadioEnergyParams,
+    bits_per_detection: float = 1.0,
+    w1: float = 1.0,
+    w2: float = 1.0,
+) -> np.ndarray:
+    """dJ/ds_i = w1 dF/ds_i - w2 d(r_i c_i)/ds_i with a direct link to the base (Appendix A).
+
+    r_i = k int R p_i dx is F's formula for robot i alone, so its gradient is ``local_gradient``
+    without neighbours; d(r_i c_i) = c_i dr_i + r_i dc_i. -> (2,).
+    """
+    from agents.coverage.objective import local_coverage, local_gradient
+
+    none = np.zeros((0, 2))
+    rate = bits_per_detection * local_coverage(position, none, density, space, sensing)
+    d_rate = bits_per_detection * local_gradient(position, none, density, space, sensing)
+    cost = float(transmit_energy(np.linalg.norm(np.asarray(position, float) - base), energy)) + energy.eta
+    d_cost = direct_cost_gradient(position, base, energy)
+    dF = local_gradient(position, neighbours, density, space, sensing)
+    return w1 * dF - w2 * (cost * d_rate + rate * d_cost)

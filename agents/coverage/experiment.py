@@ -1,7 +1,8 @@
 """``swarm experiment coverage``: §6.3 of the thesis (Figs. 57-61) plus the CVT anchors.
 
 * local gradient (Eq. 37), two robots, two pairs of starts: where they stop (Fig. 57);
-* one robot exploring with F2 (Eq. 58) and with F3 (Eq. 59) over a CVT for 1000 iterations:
+* one robot exploring with F2 (Eq. 58) and with F3 (Eq. 59) over a CVT for 1000 iterations
+  (and with F1, Eq. 41, whose interest does not grow):
   when every cell has been visited, how far it travelled, the visit graph (Figs. 58-61);
 * Proposition 5.4.1's bound t*; N*H of Lloyd on the uniform unit square for N = 4, 16, 64;
 * mixed coverage (§5.5), communication cost (App. A), iterative update (§5.4.2) as summaries.
@@ -17,8 +18,8 @@ import numpy as np
 from agents.coverage import params as P
 from agents.coverage.communication import combined_objective, communication_cost, data_rates, delivery_costs
 from agents.coverage.density import drifting_density, peak_value, thesis_density
-from agents.coverage.exploration import visit_bound
-from agents.coverage.iterative import iterative_update
+from agents.coverage.exploration import visit_bound, visit_bound_with_travel
+from agents.coverage.iterative import greedy_placement, iterative_update
 from agents.coverage.mixed import place_static_sensors, residual_density
 from agents.coverage.objective import coverage_objective
 from agents.coverage.robot import CoverageContext
@@ -65,24 +66,48 @@ def _exploration(space: MissionSpace, g: Grid, tess, params: P.CoverageParams, s
     context = CoverageContext(space, g, tess, params, strategy)
     snaps = tuple(t for t in (25, 100, 250, iterations - 1) if 0 <= t < iterations)
     run = simulate([P.EXPLORATION_START], context, thesis_density, iterations, snapshot_times=snaps)
-    cells = run.cells[:, 0]
-    t_all = first_all_visited(run.cells, len(tess.areas))
-    changes = np.nonzero(np.diff(cells) != 0)[0]
+    visits = run.visits[:, 0]
+    t_all = first_all_visited(run.visits, len(tess.areas))
+    # a visit episode starts when the robot reaches a centroid it was not at on the step before
+    starts = np.nonzero((visits >= 0) & (np.concatenate([[-2], visits[:-1]]) != visits))[0]
+    sequence = visits[starts]
     edges: dict[tuple[int, int], int] = {}
-    for i in changes:
-        key = (int(min(cells[i], cells[i + 1])), int(max(cells[i], cells[i + 1])))
+    for a, b in zip(sequence[:-1], sequence[1:]):
+        key = (int(min(a, b)), int(max(a, b)))
         edges[key] = edges.get(key, 0) + 1
-    visited_over_time = [int(len(np.unique(cells[: t + 1]))) for t in range(len(cells))]
+    seen, visited_over_time = np.zeros(len(tess.areas), dtype=bool), []
+    for v in visits:
+        if v >= 0:
+            seen[v] = True
+        visited_over_time.append(int(seen.sum()))
     metrics = {
         "cells": int(len(tess.areas)),
+        "visited_cells": int(seen.sum()),
         "all_visited_at": t_all,
         "travel": path_length(run.positions, t_all) if t_all is not None else None,
         "total_travel": path_length(run.positions),
-        "visits": np.bincount(cells, minlength=len(tess.areas)).tolist(),
-        "cell_changes": int(len(changes)),
+        "visits": np.bincount(sequence, minlength=len(tess.areas)).tolist(),
+        "iterations_in_cell": np.bincount(run.cells[:, 0], minlength=len(tess.areas)).tolist(),
         "distinct_edges": int(len(edges)),
+        "model_known_fraction": float(np.count_nonzero(run.states[0].map.known & g.free) / np.count_nonzero(g.free)),
     }
     return metrics, run, edges, visited_over_time
+
+
+def _team_exploration(space: MissionSpace, g: Grid, tess, params: P.CoverageParams, iterations: int) -> dict:
+    """Two F3 robots from opposite corners that merge maps on encounter (radio range 2D)."""
+    from agents.coverage.maps import maps_equal, merge
+
+    context = CoverageContext(space, g, tess, params, "F3")
+    run = simulate(P.TEAM_STARTS, context, thesis_density, iterations)
+    a, b = run.states[0].map, run.states[1].map
+    return {
+        "starts": [list(s) for s in P.TEAM_STARTS],
+        "all_visited_at": first_all_visited(run.visits, len(tess.areas)),
+        "travel": path_length(run.positions, first_all_visited(run.visits, len(tess.areas))),
+        "visited_known_to_each": [int(np.count_nonzero(m.visited >= 0)) for m in (a, b)],
+        "merge_commutes": maps_equal(merge(a, b), merge(b, a)),
+    }
 
 
 def _lloyd(seed: int, restarts: int, points_per_side: int) -> tuple[dict, dict]:
@@ -119,15 +144,22 @@ def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts:
     maxima = single_sensor_maxima(space, g, values, params)
 
     gradient, gradient_runs = _gradient_runs(space, g, tess, values, params, maxima, P.GRADIENT_ITERATIONS)
+    f1 = _exploration(space, g, tess, params, "F1", iterations)[0]
     f2, run2, edges2, seen2 = _exploration(space, g, tess, params, "F2", iterations)
     f3, run3, edges3, seen3 = _exploration(space, g, tess, params, "F3", iterations)
+    team = _team_exploration(space, g, tess, params, iterations)
     r_bar = peak_value()
     t_star = visit_bound(tess.areas, r_bar, g.area)
+    t_travel = {
+        name: visit_bound_with_travel(tess.areas, r_bar, g.area, space.diameter, params.motion.max_step, name)
+        for name in ("F2", "F3")
+    }
     lloyd, lloyd_z = _lloyd(seed, lloyd_restarts, lloyd_grid)
 
     model = run3.states[0].map.value
     sites, achieved = place_static_sensors(model, g, params.r_min, params.coverage_threshold, params.range_sensor)
     residual = residual_density(model, g, sites, params.range_sensor)
+    mixed_robots = greedy_placement(residual, g, P.MIXED_ROBOTS, params.sensing)
     final = np.array(gradient[0]["converged_to"])
     rates = data_rates(final, values, g, params.sensing, bits_per_detection=1000.0)
     costs = delivery_costs(final, np.zeros(2), params.energy)
@@ -144,9 +176,12 @@ def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts:
         },
         "single_robot_local_maxima": maxima,
         "gradient": {**gradient[0], "configurations": gradient},
+        "F1": f1,
         "F2": f2,
         "F3": f3,
+        "F3_two_robots": team,
         "bound_t_star": t_star,
+        "bound_t_star_with_travel": t_travel,
         "R_bar": r_bar,
         "cell_areas": [float(tess.areas.min()), float(tess.areas.max())],
         "lloyd": lloyd,
@@ -155,11 +190,14 @@ def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts:
             "R_MIN": params.r_min, "C_th": params.coverage_threshold, "static_sensors": sites.round(4).tolist(),
             "min_coverage_informative": achieved,
             "residual_mass_fraction": float(residual.sum() / max(np.nansum(np.where(g.free, np.nan_to_num(model), 0)), 1e-12)),
+            "robots": mixed_robots.round(4).tolist(),
+            "R_hat_at_robots": g.interpolate(model, mixed_robots).tolist(),
+            "F_residual_robots": coverage_objective(mixed_robots, residual, g, params.sensing),
         },
         "communication": {
             "base": [0.0, 0.0], "bits_per_detection": 1000.0, "G": G,
-            "F": gradient[0]["final_F"], "J": combined_objective(gradient[0]["final_F"], G, 1.0, 1e4),
-            "weights": [1.0, 1e4],
+            "F": gradient[0]["final_F"], "J": combined_objective(gradient[0]["final_F"], G, 1.0, 1e3),
+            "weights": [1.0, 1e3],
         },
         "iterative": iterative,
     }
@@ -174,7 +212,7 @@ def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts:
         fig.visit_graph(out / "visit_graph.png", tess, {"F2": (f2, edges2), "F3": (f3, edges3)})
         fig.visited_over_time(out / "visited_cells.png", {"F2": seen2, "F3": seen3}, len(tess.areas), t_star)
         fig.lloyd_cells(out / "lloyd.png", lloyd_z, lloyd)
-        fig.mixed(out / "mixed.png", g, model, residual, sites)
+        fig.mixed(out / "mixed.png", g, model, residual, sites, mixed_robots, params.sensing.radius)
     return metrics
 
 
@@ -185,18 +223,28 @@ def format_table(metrics: dict) -> str:
         ends = ", ".join(f"({x:.3f}, {y:.3f})" for x, y in c["converged_to"])
         lines.append(f"gradient config {i + 1}: stops at {ends}   F = {c['final_F']:.4f}   reached (0.8, 0.8): {c['reached_global']}")
     lines.append("")
-    lines.append(f"{'':6}{'cells':>7}{'all visited at':>16}{'travel (m)':>12}{'total (m)':>11}{'cell changes':>14}")
-    for name, m in (("F2", f2), ("F3", f3)):
+    lines.append(f"{'':6}{'cells':>7}{'visited':>9}{'all visited at':>16}{'travel (m)':>12}{'total (m)':>11}{'visits':>8}{'R-hat known':>13}")
+    for name, m in (("F1", metrics["F1"]), ("F2", f2), ("F3", f3)):
         travel = "-" if m["travel"] is None else f"{m['travel']:.2f}"
-        lines.append(f"{name:6}{m['cells']:>7}{str(m['all_visited_at']):>16}{travel:>12}{m['total_travel']:>11.2f}{m['cell_changes']:>14}")
-    lines.append(f"Proposition 5.4.1 bound t* = {metrics['bound_t_star']:.0f} iterations (R-bar = {metrics['R_bar']:.3f})")
+        lines.append(f"{name:6}{m['cells']:>7}{m['visited_cells']:>9}{'never' if m['all_visited_at'] is None else str(m['all_visited_at']):>16}{travel:>12}{m['total_travel']:>11.2f}{sum(m['visits']):>8}{m['model_known_fraction']:>13.1%}")
+    team = metrics["F3_two_robots"]
+    lines.append(
+        f"F3, two robots merging maps: all visited at {team['all_visited_at']}, "
+        f"cells each robot knows visited: {team['visited_known_to_each']}"
+    )
+    tt = metrics["bound_t_star_with_travel"]
+    lines.append(
+        f"Proposition 5.4.1 bound t* = {metrics['bound_t_star']:.0f} iterations (R-bar = {metrics['R_bar']:.3f}); "
+        f"with travel time: F2 {tt['F2']:.0f}, F3 {tt['F3']:.0f}"
+    )
     lines.append("")
     ref = metrics["lloyd_reference"]
     lines.append("Lloyd, uniform unit square: " + "  ".join(f"N={n}: N*H={v:.4f}" for n, v in ll.items()))
     lines.append(f"  square lattice 1/6 = {ref['square_lattice']:.4f}, hexagonal bound = {ref['hexagonal_bound']:.4f}")
     mx, cm = metrics["mixed"], metrics["communication"]
     lines.append(f"mixed: {len(mx['static_sensors'])} static sensors, min coverage of R-hat > {mx['R_MIN']}: {mx['min_coverage_informative']:.3f} (C_th {mx['C_th']})")
-    lines.append(f"communication: G = {cm['G']:.3e} J, J = F - 1e4 G = {cm['J']:.4f}")
+    lines.append(f"  {len(mx['robots'])} robots on the rest, at R-hat = " + ", ".join(f"{r:.2f}" for r in mx["R_hat_at_robots"]))
+    lines.append(f"communication: G = {cm['G']:.3e} J, J = F - 1e3 G = {cm['J']:.4f}")
     it = metrics["iterative"]
     lines.append("iterative update: " + "; ".join(
         f"t={e['t']}: model err {e['model_error']:.3f}, F {e['F_updated']:.3f}" + ("" if e["F_stale"] is None else f" (stale {e['F_stale']:.3f})")

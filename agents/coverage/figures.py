@@ -75,7 +75,7 @@ def visit_graph(path: Path, tess, graphs: dict) -> None:
         for (a, b), count in edges.items():
             ax.plot(c[[a, b], 0], c[[a, b], 1], "-", color="0.4", lw=0.5 + 3.0 * count / top)
         sc = ax.scatter(c[:, 0], c[:, 1], c=metrics["visits"], s=120, cmap="plasma", zorder=3)
-        fig.colorbar(sc, ax=ax, shrink=0.7, label="iterations in cell")
+        fig.colorbar(sc, ax=ax, shrink=0.7, label="visits")
         ax.set(xlim=(0, 1), ylim=(0, 1), aspect="equal", title=f"{name}: {len(edges)} edges")
     _save(fig, path)
 
@@ -107,11 +107,14 @@ def lloyd_cells(path: Path, generators: dict, values: dict) -> None:
     _save(fig, path)
 
 
-def mixed(path: Path, g: Grid, model: np.ndarray, residual: np.ndarray, sites: np.ndarray) -> None:
+def mixed(path: Path, g: Grid, model: np.ndarray, residual: np.ndarray, sites: np.ndarray, robots: np.ndarray, radius: float) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(10, 5))
     _field(axes[0], g, model)
     axes[0].plot(sites[:, 0], sites[:, 1], "w^", ms=7)
     axes[0].set(title="R-hat and static sensors")
     _field(axes[1], g, residual)
-    axes[1].set(title="left for the robots: R-hat (1 - C_static)")
+    axes[1].plot(robots[:, 0], robots[:, 1], "ro", ms=6)
+    for r in robots:
+        axes[1].add_patch(plt.Circle(r, radius, fill=False, ls="--", color="r"))
+    axes[1].set(title="left for the robots: R-hat (1 - C_static), robots in red", xlim=(0, 1), ylim=(0, 1))
     _save(fig, path)

@@ -1,6 +1,7 @@
 """Iterative update of the mission-space model (§5.4.2, Fig. 37) for a slowly varying R(x, t).
 
-Phases alternate: (1) the robots explore (F3) and rebuild R-hat, merging their maps; (2) they
+Phases alternate: (1) the robots forget which cells they visited (not what they sensed) and
+explore (F3) again, refreshing R-hat, merging their maps; (2) they
 take up coverage positions chosen on the merged R-hat (greedy maximization of F, Eq. 33).
 R(x, t) is frozen within a phase (it changes slowly against the robots' dynamics).
 """
@@ -54,6 +55,8 @@ def iterative_update(
     for phase in range(phases):
         t = phase * explore_iterations
         truth = lambda x, t=t: density_t(x, t)  # noqa: E731
+        if states is not None:  # a new sweep: every cell is interesting again, rho restarts
+            states = [s._replace(map=s.map._replace(visited=np.full_like(s.map.visited, -1)), k=s.t) for s in states]
         run = simulate(positions, context, truth, explore_iterations, states=states)
         states, positions = run.states, [tuple(p) for p in run.positions[-1]]
         merged = states[0].map

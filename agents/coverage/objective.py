@@ -22,6 +22,7 @@ from scipy.spatial import cKDTree
 
 from agents.coverage.density import Density
 from agents.coverage.params import SensingParams
+from agents.coverage.sensing import detection_at_distance
 from agents.coverage.space import Grid, MissionSpace
 
 
@@ -56,6 +57,17 @@ def disk_quadrature(params: SensingParams) -> DiskQuadrature:
     return _quadrature(float(params.radius), int(params.radial_nodes), int(params.angular_nodes))
 
 
+def _interior_kernel(offsets: np.ndarray, params: SensingParams) -> np.ndarray:
+    """d p_i / d s_i at x = s_i + offset: lambda p0 e^{-lambda r} (x - s_i) / r. (Q, 2) -> (Q, 2)."""
+    r = np.linalg.norm(offsets, axis=1)
+    return (params.lam * params.p0 * np.exp(-params.lam * r) / r)[:, None] * offsets
+
+
+def _rim_kernel(rim_offsets: np.ndarray, params: SensingParams) -> np.ndarray:
+    """p_i just inside the rim times the outward normal: p0 e^{-lambda D} n. (K, 2) -> (K, 2)."""
+    return (params.p0 * np.exp(-params.lam * params.radius) / params.radius) * rim_offsets
+
+
 def _neighbours(position: np.ndarray, neighbours: np.ndarray, params: SensingParams) -> np.ndarray:
     neighbours = np.asarray(neighbours, dtype=float).reshape(-1, 2)
     if not np.all(np.isfinite(neighbours)):
@@ -70,8 +82,7 @@ def _miss(points: np.ndarray, neighbours: np.ndarray, params: SensingParams) -> 
     if len(neighbours) == 0:
         return np.ones(len(points))
     d = np.linalg.norm(points[:, None, :] - neighbours[None, :, :], axis=2)
-    p = np.where(d <= params.radius, params.p0 * np.exp(-params.lam * d), 0.0)
-    return np.prod(1.0 - p, axis=1)
+    return np.prod(1.0 - detection_at_distance(d, params), axis=1)
 
 
 def _check_position(position: np.ndarray) -> np.ndarray:
@@ -97,15 +108,10 @@ def local_gradient(
     near = _neighbours(position, neighbours, params)
     q = disk_quadrature(params)
     x = position + q.offsets
-    inside = space.contains(x)
-    r = np.linalg.norm(q.offsets, axis=1)
-    dp = (params.lam * params.p0 * np.exp(-params.lam * r) / r)[:, None] * q.offsets
-    g = q.weights * density(x) * _miss(x, near, params) * inside
-    interior = g @ dp
+    g = q.weights * density(x) * _miss(x, near, params) * space.contains(x)
     y = position + q.rim_offsets
     rim_g = q.rim_weights * density(y) * _miss(y, near, params) * space.contains(y)
-    rim = (params.p0 * np.exp(-params.lam * params.radius) / params.radius) * (rim_g @ q.rim_offsets)
-    return interior + rim
+    return g @ _interior_kernel(q.offsets, params) + rim_g @ _rim_kernel(q.rim_offsets, params)
 
 
 def local_coverage(
@@ -120,7 +126,7 @@ def local_coverage(
     near = _neighbours(position, neighbours, params)
     q = disk_quadrature(params)
     x = position + q.offsets
-    p = params.p0 * np.exp(-params.lam * np.linalg.norm(q.offsets, axis=1))
+    p = detection_at_distance(np.linalg.norm(q.offsets, axis=1), params)
     return float(np.sum(q.weights * density(x) * p * _miss(x, near, params) * space.contains(x)))
 
 
@@ -141,8 +147,7 @@ def joint_detection_map(sensors: np.ndarray, grid: Grid, params: SensingParams) 
     miss = np.ones(len(grid.centres))
     for s in sensors:
         idx = grid.cells_within(s, params.radius)
-        d = np.linalg.norm(grid.centres[idx] - s, axis=1)
-        miss[idx] *= 1.0 - params.p0 * np.exp(-params.lam * d)
+        miss[idx] *= 1.0 - detection_at_distance(np.linalg.norm(grid.centres[idx] - s, axis=1), params)
     return np.where(grid.free, 1.0 - miss, 0.0)
 
 
@@ -174,18 +179,14 @@ def dense_gradient(positions: np.ndarray, density: Density, space: MissionSpace,
     n = len(positions)
     q = disk_quadrature(params)
     out = np.zeros((n, 2))
-    for nodes, weights, kind in ((q.offsets, q.weights, "disk"), (q.rim_offsets, q.rim_weights, "rim")):
+    kernels = (_interior_kernel(q.offsets, params), _rim_kernel(q.rim_offsets, params))
+    for nodes, weights, kernel in zip((q.offsets, q.rim_offsets), (q.weights, q.rim_weights), kernels):
         x = (positions[:, None, :] + nodes[None, :, :]).reshape(-1, 2)  # (N*Q, 2)
         d = np.linalg.norm(x[:, None, :] - positions[None, :, :], axis=2)  # (N*Q, N)
-        p = np.where(d <= params.radius, params.p0 * np.exp(-params.lam * d), 0.0)
+        p = detection_at_distance(d, params)
         owner = np.repeat(np.arange(n), len(nodes))
         p[np.arange(len(x)), owner] = 0.0  # exclude robot i itself from M_i
         miss = np.prod(1.0 - p, axis=1)
         g = (np.tile(weights, n) * density(x) * miss * space.contains(x)).reshape(n, len(nodes))
-        if kind == "disk":
-            r = np.linalg.norm(nodes, axis=1)
-            dp = (params.lam * params.p0 * np.exp(-params.lam * r) / r)[:, None] * nodes
-        else:
-            dp = (params.p0 * np.exp(-params.lam * params.radius) / params.radius) * nodes
-        out += g @ dp
+        out += g @ kernel
     return out

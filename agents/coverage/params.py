@@ -87,7 +87,7 @@ class ExplorationParams:
 
     cells: int = 25
     iterations: int = 1000
-    memory: int | None = 300
+    memory: int | None = 600  # longer than a first sweep (F2 ~550): shorter starves small cells under F2
     lloyd_iterations: int = 200
 
     def __post_init__(self) -> None:
@@ -121,8 +121,8 @@ class CoverageParams:
     range_sensor: RangeSensorParams = field(default_factory=RangeSensorParams)
     energy: RadioEnergyParams = field(default_factory=RadioEnergyParams)
     grid_spacing: float = 0.01  # the map and the objective's quadrature grid
-    r_min: float = 1.5  # §5.5: R above R_MIN is "highly informative"
-    coverage_threshold: float = 0.9  # C_th, Eq. 51
+    r_min: float = 1.5  # §5.5: R above R_MIN is "highly informative" (no value in the thesis; ~0.56 R-bar)
+    coverage_threshold: float = 0.9  # C_th, Eq. 51 (no value in the thesis)
 
     def __post_init__(self) -> None:
         if not self.grid_spacing > 0:
@@ -140,5 +140,7 @@ GRADIENT_STARTS = (
 )
 GRADIENT_ITERATIONS = 400
 EXPLORATION_START = (0.1, 0.1)
+TEAM_STARTS = ((0.1, 0.1), (0.9, 0.9))
+MIXED_ROBOTS = 3
 LLOYD_SIZES = (4, 16, 64)
 LLOYD_GRID = 200  # points per side of the unit square for the N*H anchors

@@ -14,10 +14,11 @@ from typing import NamedTuple
 import numpy as np
 
 from agents.coverage.density import Density
-from agents.coverage.exploration import STRATEGIES, choose_target, interest
+from agents.coverage.exploration import STRATEGIES, centroid_distances, choose_target, interest, visit_radii
 from agents.coverage.maps import CoverageMap, empty_map, merge, record_samples, record_visit, visited_mask
 from agents.coverage.objective import local_coverage, local_gradient
 from agents.coverage.params import CoverageParams, MotionParams
+from agents.coverage.routes import Routes, route_distances, route_step
 from agents.coverage.space import Grid, MissionSpace
 from agents.coverage.voronoi import Tessellation
 
@@ -61,8 +62,9 @@ class CoverageState(NamedTuple):
     t: int
     position: np.ndarray  # (2,) where the robot was at its last step
     map: CoverageMap
-    k: int  # rho(t) = t - k; k = time the robot last entered a cell it had not visited
+    k: int  # rho(t) = t - k; k = time the robot last visited a cell it had not visited
     cell: int  # Voronoi cell at the last step (-1 before the first)
+    visiting: int  # cell whose centroid the robot was visiting at the last step, -1 if none
     target: int  # cell the robot heads for, -1 while it climbs the gradient
     travel: float  # path length so far (m)
 
@@ -75,6 +77,7 @@ class CoverageContext(NamedTuple):
     tessellation: Tessellation
     params: CoverageParams
     strategy: str = "F3"
+    routes: Routes | None = None  # geodesic fields for a non-convex Omega (``routes.route_fields``)
 
 
 def sensing_margin(grid: Grid) -> float:
@@ -95,7 +98,7 @@ def initial_state(robot: int, position: np.ndarray, context: CoverageContext) ->
     if position.shape != (2,) or not context.space.contains(position[None, :])[0]:
         raise ValueError(f"start position {position.tolist()} is not a point of the mission space")
     cells = len(context.tessellation.generators)
-    return CoverageState(robot, 0, position, empty_map(len(context.grid.centres), cells), 0, -1, -1, 0.0)
+    return CoverageState(robot, 0, position, empty_map(len(context.grid.centres), cells), 0, -1, -1, -1, 0.0)
 
 
 def gradient_move(gradient: np.ndarray, motion: MotionParams) -> tuple[np.ndarray, bool]:
@@ -129,10 +132,13 @@ def step(state: CoverageState, received: Received, context: CoverageContext) -> 
 
     memory = params.exploration.memory
     cell = int(tess.cell_of(position[None, :])[0])
-    k = state.k
-    if not visited_mask(m, t, memory)[cell]:
-        k = t  # entered a cell it had not visited: interest starts growing again
-    m = record_visit(m, cell, t)
+    k, visiting = state.k, -1
+    reach = visit_radii(tess.radii[cell : cell + 1], params.sensing.radius, params.motion.max_step)[0]
+    if np.linalg.norm(position - tess.centroids[cell]) <= reach:
+        visiting = cell
+        if not visited_mask(m, t, memory)[cell]:
+            k = t  # a cell it had not visited: interest starts growing again
+        m = record_visit(m, cell, t)
 
     neighbours = np.array(
         [msg.position for msg in sorted(received.positions, key=lambda msg: msg.robot) if msg.robot != state.robot],
@@ -145,15 +151,23 @@ def step(state: CoverageState, received: Received, context: CoverageContext) -> 
     if context.strategy != "gradient":
         stay = local_coverage(position, neighbours, model, context.space, params.sensing)
         unvisited = ~visited_mask(m, t, memory)
-        scores = interest(t, k, tess.areas, unvisited, context.strategy, tess.centroids, cell)
+        if context.routes is None:
+            distances = centroid_distances(position, tess.centroids, params.motion.max_step)
+        else:
+            distances = np.maximum(route_distances(context.routes, context.grid, position), params.motion.max_step)
+        scores = interest(t, k, tess.areas, unvisited, context.strategy, distances)
         target = choose_target(stay, scores)
-    if target >= 0:
+    if target >= 0 and context.routes is not None:
+        goal = tess.centroids[target]
+        displacement = route_step(context.routes, context.grid, context.space, position, target, goal, params.motion.max_step)
+        stopped = False
+    elif target >= 0:
         displacement, stopped = move_towards(position, tess.centroids[target], params.motion), False
     else:
         displacement, stopped = gradient_move(gradient, params.motion)
 
     travel = state.travel + (float(np.linalg.norm(position - state.position)) if state.cell >= 0 else 0.0)
-    new_state = CoverageState(state.robot, t + 1, position, m, k, cell, target, travel)
+    new_state = CoverageState(state.robot, t + 1, position, m, k, cell, visiting, target, travel)
     outgoing: list = [PositionMessage(state.robot, t, position.copy())]
     if len(neighbours):
         outgoing.append(MapMessage(state.robot, t, m))  # an encounter: share the map

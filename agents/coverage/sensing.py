@@ -19,11 +19,16 @@ def _points(points: np.ndarray, name: str = "points") -> np.ndarray:
     return array
 
 
+def detection_at_distance(distance: np.ndarray, params: SensingParams) -> np.ndarray:
+    """Eq. 36 as a function of r = |x - s_i|: p0 exp(-lambda r) if r <= D, else 0 (any shape)."""
+    distance = np.asarray(distance, dtype=float)
+    return np.where(distance <= params.radius, params.p0 * np.exp(-params.lam * distance), 0.0)
+
+
 def detection_probability(points: np.ndarray, sensor: np.ndarray, params: SensingParams) -> np.ndarray:
     """Eq. 36: p_i(x) = p0 exp(-lambda |x - s_i|) if |x - s_i| <= D, else 0. (M, 2), (2,) -> (M,)."""
     points = _points(points)
-    distance = np.linalg.norm(points - np.asarray(sensor, dtype=float).reshape(1, 2), axis=1)
-    return np.where(distance <= params.radius, params.p0 * np.exp(-params.lam * distance), 0.0)
+    return detection_at_distance(np.linalg.norm(points - np.asarray(sensor, dtype=float).reshape(1, 2), axis=1), params)
 
 
 def joint_detection(points: np.ndarray, sensors: np.ndarray, params: SensingParams) -> np.ndarray:

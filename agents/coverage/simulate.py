@@ -1,7 +1,8 @@
 """A minimal in-process world for coverage robots: sense, step, deliver, move.
 
 It stands in for the emulator's world process (a later issue wires ``robot.step`` to the
-radio): messages sent at iteration t reach every robot within ``radio_range`` at t + 1.
+radio): messages sent at iteration t reach every robot within ``radio_range`` at t + 1, so
+a robot's gradient uses its neighbours' positions of one iteration before (as over a radio).
 """
 
 from __future__ import annotations
@@ -24,11 +25,13 @@ from agents.coverage.robot import (
 
 
 class Run(NamedTuple):
-    """``positions`` (T + 1, N, 2); ``cells`` (T, N) Voronoi cell at each step; ``targets`` (T, N);
+    """``positions`` (T + 1, N, 2); ``cells`` (T, N) Voronoi cell at each step; ``visits`` (T, N)
+    the cell visited at each step (-1 none, see ``exploration``); ``targets`` (T, N);
     ``stopped`` (T, N) bool; ``states`` final states; ``snapshots`` {t: [R-hat per robot]}."""
 
     positions: np.ndarray
     cells: np.ndarray
+    visits: np.ndarray
     targets: np.ndarray
     stopped: np.ndarray
     states: tuple[CoverageState, ...]
@@ -66,12 +69,12 @@ def simulate(
         states = list(states)
     n = len(states)
     positions = [np.array([np.asarray(s, dtype=float) for s in starts]).reshape(n, 2)]
-    cells, targets, stopped = [], [], []
+    cells, visits, targets, stopped = [], [], [], []
     inbox: list[list] = [[] for _ in range(n)]
     snapshots: dict = {}
     for t in range(iterations):
         current = positions[-1]
-        outgoing_all, moves, row_cells, row_targets, row_stopped = [], [], [], [], []
+        outgoing_all, moves, row_cells, row_visits, row_targets, row_stopped = [], [], [], [], [], []
         for i, state in enumerate(states):
             received = Received(
                 sense(density, context.grid, current[i], context.params),
@@ -82,6 +85,7 @@ def simulate(
             outgoing_all.append(outgoing)
             moves.append(apply_move(current[i], command.displacement, context))
             row_cells.append(states[i].cell)
+            row_visits.append(states[i].visiting)
             row_targets.append(states[i].target)
             row_stopped.append(command.stopped)
         if t in snapshot_times:
@@ -93,6 +97,7 @@ def simulate(
                     inbox[j].extend(outgoing_all[i])
         positions.append(np.array(moves))
         cells.append(row_cells)
+        visits.append(row_visits)
         targets.append(row_targets)
         stopped.append(row_stopped)
         if stop_when_all_stopped and all(row_stopped):
@@ -100,6 +105,7 @@ def simulate(
     return Run(
         np.array(positions),
         np.array(cells, dtype=np.int64).reshape(-1, n),
+        np.array(visits, dtype=np.int64).reshape(-1, n),
         np.array(targets, dtype=np.int64).reshape(-1, n),
         np.array(stopped, dtype=bool).reshape(-1, n),
         tuple(states),
@@ -108,7 +114,8 @@ def simulate(
 
 
 def first_all_visited(cells: np.ndarray, count: int) -> int | None:
-    """First iteration at which every one of ``count`` cells has been entered (None if never)."""
+    """First iteration at which every one of ``count`` cells appears in ``cells`` (T, N), -1
+    entries ignored (None if never)."""
     seen = np.zeros(count, dtype=bool)
     for t, row in enumerate(np.asarray(cells).reshape(len(cells), -1)):
         seen[row[row >= 0]] = True

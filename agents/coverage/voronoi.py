@@ -16,12 +16,15 @@ from agents.coverage.space import Grid
 
 class Tessellation(NamedTuple):
     """``generators`` (N, 2); ``labels`` (ny * nx,) cell of each grid cell, -1 if blocked;
-    ``areas`` (N,) |V_i|; ``centroids`` (N, 2) mass centroids (Eq. 39, uniform density)."""
+    ``areas`` (N,) |V_i|; ``centroids`` (N, 2) mass centroids (Eq. 39, uniform density; moved
+    onto the cell's nearest free point if they fall on an obstacle);
+    ``radii`` (N,) the largest distance from a centroid to a grid cell centre of its cell."""
 
     generators: np.ndarray
     labels: np.ndarray
     areas: np.ndarray
     centroids: np.ndarray
+    radii: np.ndarray
 
     def cell_of(self, points: np.ndarray) -> np.ndarray:
         """(M, 2) -> (M,): the Voronoi cell (Eq. 38, nearest generator) of each point."""
@@ -90,12 +93,17 @@ def lloyd_step(
     w = _weights(grid, density_values)
     labels = assign_dense(z, grid) if dense else assign(z, grid)
     c, mass = centroids(labels, grid, len(z), w)
-    new = np.where(mass[:, None] > 0, c, z)
-    blocked = ~grid.free[grid.cell_of(new)]
+    return _onto_free_cells(np.where(mass[:, None] > 0, c, z), labels, grid, mass), labels
+
+
+def _onto_free_cells(points: np.ndarray, labels: np.ndarray, grid: Grid, mass: np.ndarray) -> np.ndarray:
+    """A centroid on a blocked cell (non-convex Omega) moves to its cell's nearest free point."""
+    points = points.copy()
+    blocked = ~grid.free[grid.cell_of(points)]
     for i in np.nonzero(blocked & (mass > 0))[0]:
         members = grid.centres[labels == i]
-        new[i] = members[np.argmin(np.sum((members - new[i]) ** 2, axis=1))]
-    return new, labels
+        points[i] = members[np.argmin(np.sum((members - points[i]) ** 2, axis=1))]
+    return points
 
 
 def lloyd(
@@ -120,7 +128,11 @@ def lloyd(
             break
     labels = assign(z, grid)
     c, areas = centroids(labels, grid, len(z), grid.free.astype(float))
-    return Tessellation(z, labels, areas, np.where(areas[:, None] > 0, c, z))
+    c = _onto_free_cells(np.where(areas[:, None] > 0, c, z), labels, grid, areas)
+    ok = labels >= 0
+    radii = np.zeros(len(z))
+    np.maximum.at(radii, labels[ok], np.linalg.norm(grid.centres[ok] - c[labels[ok]], axis=1))
+    return Tessellation(z, labels, areas, c, radii)
 
 
 def quantization_cost(generators: np.ndarray, grid: Grid, density_values: np.ndarray | None = None) -> float:

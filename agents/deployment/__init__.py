@@ -1,0 +1,85 @@
+"""Beacon deployment for triangulation (thesis ch. 4, Sec. 6.2): pure functions, numpy in/out.
+
+- `quality`: predicted variance of points given beacons, U(S, Omega) of Eq. 30, density rho.
+- `grid`: the equilateral-triangle grid with border beacons (Figs. 50-51).
+- `design`: a pair of beacons' candidate location, Algorithms 4 and 5 (coarse-to-fine).
+- `consensus`: exact two-node agreement over a lossy link, `step(state, inbox) -> (state, outbox)`.
+- `node`: a beacon's design + agreement as `beacon_step(state, inbox) -> (state, outbox)`.
+- `network`: a growing network whose beacons localize themselves and carry their covariance.
+- `growth`: grow a network with each strategy (triangle grid, Random, Max, Grid, Alg. 4, Alg. 5).
+- `experiment`, `bench`: `swarm experiment deployment`, `swarm bench deployment`.
+"""
+
+from agents.deployment.consensus import Agreement, NaiveState, Offer, naive_step, simulate, start, step
+from agents.deployment.design import (
+    ALGORITHMS,
+    Design,
+    acceptable,
+    circle_distance,
+    design_candidate,
+    line_distance,
+    objective,
+    singular_distance,
+)
+from agents.deployment.grid import arrangement_points, lattice, lattice_density, triangle_grid
+from agents.deployment.growth import STRATEGIES, Config, Growth, Step, grow, measure
+from agents.deployment.network import Network, self_localize
+from agents.deployment.node import BeaconState, Deploy, DesignParams, Position, beacon, beacon_step
+from agents.deployment.polygon import area, contains, validate_polygon
+from agents.deployment.quality import (
+    RULES,
+    Quality,
+    add_beacon_variance,
+    candidate_triplets,
+    placement_quality,
+    point_variance,
+    triplet_covariance,
+    visible_counts,
+)
+
+__all__ = [
+    "ALGORITHMS",
+    "RULES",
+    "STRATEGIES",
+    "Agreement",
+    "BeaconState",
+    "Deploy",
+    "DesignParams",
+    "Position",
+    "Config",
+    "Design",
+    "Growth",
+    "NaiveState",
+    "Network",
+    "Offer",
+    "Quality",
+    "Step",
+    "acceptable",
+    "add_beacon_variance",
+    "area",
+    "beacon",
+    "beacon_step",
+    "arrangement_points",
+    "candidate_triplets",
+    "circle_distance",
+    "contains",
+    "design_candidate",
+    "grow",
+    "lattice",
+    "lattice_density",
+    "line_distance",
+    "measure",
+    "naive_step",
+    "objective",
+    "placement_quality",
+    "point_variance",
+    "self_localize",
+    "simulate",
+    "singular_distance",
+    "start",
+    "step",
+    "triangle_grid",
+    "triplet_covariance",
+    "validate_polygon",
+    "visible_counts",
+]

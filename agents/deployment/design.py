@@ -11,14 +11,17 @@ The acceptable region Omega-bar (Sec. 4.3.2, step 2) is the set of x that
 - lie inside Omega.
 
 Algorithm 4 minimizes V over Omega-bar; Algorithm 5 minimizes V(x) / |x - A|, which favours
-points far from the designer and so keeps a triangle-like growth. Both singular sets of the
-triplet (the lines through two beacons and the circle through all three, Fig. 26) have V = inf
-and are avoided by construction.
+points far from the designer and so keeps a triangle-like growth. The circle through the three
+beacons has V = inf and is avoided by construction. Erratum to Sec. 4.3.1 / Fig. 26: the lines
+through two beacons are NOT singular for ToTal (its exact first-order covariance, checked by
+Monte Carlo in the tests, is finite and small there), so nothing keeps a candidate off them; the
+thesis's maps show them only because its variance derivation is wrong (design.md, errata).
 
-The search is coarse-to-fine: a coarse lattice over the bounding box of the two d_MAX discs,
-then `levels` refinements around the `keep` best points, each lattice `coarse` x `coarse` with a
-step (coarse - 1) / 2 times finer — a few thousand variance evaluations instead of a 10^6-point
-map, fast enough for one beacon tick.
+The search is coarse-to-fine: a `coarse` x `coarse` lattice over the box of the far half of the
+lens (in the edge's frame; finer when it misses a small Omega-bar), then `levels` refinements
+around the `keep` best distinct points, each a `fine` x `fine` lattice spanning +-1.5 of the
+previous step (repeated at one scale while the best point still moves) — a few thousand variance evaluations instead of a 10^6-point map, fast enough
+for one beacon tick.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.deployment import polygon as poly_
-from agents.deployment.params import SEARCH_COARSE, SEARCH_KEEP, SEARCH_LEVELS
+from agents.deployment.params import SEARCH_COARSE, SEARCH_FINE, SEARCH_KEEP, SEARCH_LEVELS
 from agents.deployment.quality import as_covariances, mean_variance, triplet_covariance
 
 ALGORITHMS = (4, 5)
@@ -48,14 +51,23 @@ def acceptable(points, designer, partner, third, taken, polygon, d_max: float, s
     """Membership of `points (M, 2)` in Omega-bar (module doc), `(M,)` bool."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     a, b, c = (np.asarray(v, dtype=float) for v in (designer, partner, third))
-    ok = (np.linalg.norm(pts - a, axis=1) <= d_max) & (np.linalg.norm(pts - b, axis=1) <= d_max)
-    side_c = _cross(b - a, c - a)
-    ok &= np.sign(_cross(b - a, pts - a)) == -np.sign(side_c)
+    da, db = pts - a, pts - b
+    d2 = d_max * d_max
+    ok = (np.einsum("ij,ij->i", da, da) <= d2) & (np.einsum("ij,ij->i", db, db) <= d2)
+    ok &= np.sign(_cross(b - a, da)) == -np.sign(_cross(b - a, c - a))
+    idx = np.flatnonzero(ok)
     tk = np.asarray(taken, dtype=float).reshape(-1, 2)
-    if len(tk):
-        ok &= np.min(np.linalg.norm(pts[:, None] - tk[None], axis=-1), axis=1) >= separation
-    ok[ok] = poly_.contains(polygon, pts[ok])
-    return ok
+    # only beacons that can be within `separation` of the lens matter
+    tk = tk[np.linalg.norm(tk - 0.5 * (a + b), axis=1) <= d_max + separation]
+    if len(tk) and len(idx):
+        diff = pts[idx, None, :] - tk[None]
+        far = np.all(np.einsum("ijk,ijk->ij", diff, diff) >= separation * separation, axis=1)
+        idx = idx[far]
+    if len(idx):
+        idx = idx[poly_.contains(polygon, pts[idx])]
+    out = np.zeros(len(pts), dtype=bool)
+    out[idx] = True
+    return out
 
 
 def _cross(u, v) -> np.ndarray:
@@ -81,7 +93,7 @@ def objective(points, triplet, covariances, bearing_var: float, algorithm: int) 
         return np.where(dist > 0, v / dist, np.inf), v
 
 
-def design(
+def design_candidate(
     triplet,
     covariances,
     taken,
@@ -91,6 +103,7 @@ def design(
     separation: float,
     algorithm: int = 5,
     coarse: int = SEARCH_COARSE,
+    fine: int = SEARCH_FINE,
     levels: int = SEARCH_LEVELS,
     keep: int = SEARCH_KEEP,
 ) -> Design:
@@ -103,68 +116,107 @@ def design(
         raise ValueError(f"algorithm: expected 4 or 5, got {algorithm!r}")
     if d_max <= 0:
         raise ValueError(f"d_max: must be > 0, got {d_max}")
-    if coarse < 3 or levels < 0 or keep < 1:
-        raise ValueError(f"coarse/levels/keep: need coarse >= 3, levels >= 0, keep >= 1, got {coarse}, {levels}, {keep}")
+    if coarse < 3 or fine < 5 or levels < 0 or keep < 1:
+        raise ValueError(
+            f"coarse/fine/levels/keep: need coarse >= 3, fine >= 5, levels >= 0, keep >= 1, got {coarse}, {fine}, {levels}, {keep}"
+        )
     tri = np.asarray(triplet, dtype=float).reshape(3, 2)
     a, b, c = tri
-    lo = np.maximum(a, b) - d_max
-    hi = np.minimum(a, b) + d_max
-    if np.any(hi < lo):
+    half_ab = 0.5 * np.linalg.norm(b - a)
+    if half_ab == 0 or half_ab > d_max:
         return Design(None, np.inf, np.inf, 0)
-    step = (hi - lo) / (coarse - 1)
-    centres = [(lo + hi) / 2]
-    half = (hi - lo) / 2
-    best_pts = np.zeros((0, 2))
-    best_obj = np.zeros(0)
+    # frame of the far half-lens: origin at the edge's midpoint, u along AB, w away from C
+    u_axis = (b - a) / (2 * half_ab)
+    w_axis = np.array([-u_axis[1], u_axis[0]])
+    if np.dot(c - a, w_axis) > 0:
+        w_axis = -w_axis
+    frame = np.stack([u_axis, w_axis])
+    origin = 0.5 * (a + b)
+    u_max = d_max - half_ab
+    w_max = np.sqrt(d_max**2 - half_ab**2)
     evaluations = 0
-    for _ in range(levels + 1):
-        u = np.linspace(-1.0, 1.0, coarse)
-        offs = np.stack(np.meshgrid(u, u), axis=-1).reshape(-1, 2) * half
-        pts = (np.asarray(centres)[:, None, :] + offs[None]).reshape(-1, 2)
-        pts = np.concatenate([pts, best_pts])
+
+    def evaluate(local):
+        nonlocal evaluations
+        pts = origin + local @ frame
         ok = acceptable(pts, a, b, c, taken, polygon, d_max, separation)
         obj = np.full(len(pts), np.inf)
         if ok.any():
             obj[ok] = objective(pts[ok], tri, covariances, bearing_var, algorithm)[0]
             evaluations += int(ok.sum())
-        finite = np.flatnonzero(np.isfinite(obj))
-        if len(finite) == 0:
-            if len(best_pts) == 0 and _ == 0:
-                return Design(None, np.inf, np.inf, evaluations)
+        return obj
+
+    # coarse lattice over the half-lens' box; finer when it misses a small Omega-bar
+    for n in (coarse, 2 * coarse - 1):
+        su, sw = np.linspace(-u_max, u_max, n), np.linspace(0.0, w_max, n)
+        local = np.stack(np.meshgrid(su, sw), axis=-1).reshape(-1, 2)
+        obj = evaluate(local)
+        if np.isfinite(obj).any():
             break
-        order = finite[np.argsort(obj[finite], kind="stable")]
-        picks: list[int] = []
-        for i in order:  # keep distinct points: one per neighbourhood of this level's step
-            if all(np.any(np.abs(pts[i] - pts[j]) > step) for j in picks):
-                picks.append(int(i))
-            if len(picks) == keep:
+    else:
+        return Design(None, np.inf, np.inf, evaluations)
+    step = np.array([su[1] - su[0], sw[1] - sw[0]])
+    u = np.linspace(-1.0, 1.0, fine)
+    unit_offsets = np.stack(np.meshgrid(u, u), axis=-1).reshape(-1, 2)
+    level, stay = 0, 0
+    best_prev = None
+    while True:
+        picks = _distinct_best(local, obj, keep, 1.5 * step)
+        local, obj = local[picks], obj[picks]
+        # pattern search: stay at this scale while the best point still moves (along a
+        # boundary arc the minimum can lie several steps away), then refine
+        moved = best_prev is not None and np.any(np.abs(local[0] - best_prev) > 0.5 * step)
+        best_prev = local[0].copy()
+        if moved and stay < 3:
+            stay += 1
+        else:
+            if level == levels:
                 break
-        best_pts, best_obj = pts[picks], obj[picks]
-        centres = list(best_pts)
-        half = step
-        step = step * 2.0 / (coarse - 1)
-    i = int(np.argmin(best_obj))
-    p = best_pts[i]
+            level, stay = level + 1, 0
+            step = step * 3.0 / (fine - 1)
+        cand = (local[:, None, :] + 1.5 * step * unit_offsets[None]).reshape(-1, 2)
+        local = np.concatenate([local, cand])
+        obj = np.concatenate([obj, evaluate(cand)])
+    i = int(np.argmin(obj))
+    p = origin + local[i] @ frame
     v = float(objective(p[None], tri, covariances, bearing_var, 4)[1][0])
-    return Design(p.copy(), float(best_obj[i]), v, evaluations)
+    return Design(p, float(obj[i]), v, evaluations)
 
 
-def singular_distance(point, triplet) -> float:
-    """Distance of `point (2,)` to the triplet's singular set: its 3 lines and its circumcircle.
+def _distinct_best(points: np.ndarray, values: np.ndarray, keep: int, radius: np.ndarray) -> np.ndarray:
+    """Indices of up to `keep` best finite values, no two within `radius` (per axis) of each other."""
+    left = np.isfinite(values)
+    picks = []
+    while left.any() and len(picks) < keep:
+        i = int(np.flatnonzero(left)[np.argmin(values[left])])
+        picks.append(i)
+        left &= np.any(np.abs(points - points[i]) > radius, axis=1)
+    return np.asarray(picks, dtype=int)
 
-    inf-free: collinear triplets have no circle and only their lines count.
-    """
+
+def line_distance(point, triplet) -> float:
+    """Distance of `point (2,)` to the nearest of the 3 lines through two of the triplet's beacons."""
     p = np.asarray(point, dtype=float)
     t = np.asarray(triplet, dtype=float).reshape(3, 2)
     dists = []
     for i, j in ((0, 1), (1, 2), (2, 0)):
         d = t[j] - t[i]
         dists.append(abs(_cross(d, p - t[i])) / np.linalg.norm(d))
-    (ax, ay), (bx, by), (cx, cy) = t
-    den = 2 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
-    if abs(den) > 1e-15:
-        ux = ((ax**2 + ay**2) * (by - cy) + (bx**2 + by**2) * (cy - ay) + (cx**2 + cy**2) * (ay - by)) / den
-        uy = ((ax**2 + ay**2) * (cx - bx) + (bx**2 + by**2) * (ax - cx) + (cx**2 + cy**2) * (bx - ax)) / den
-        r = np.hypot(ax - ux, ay - uy)
-        dists.append(abs(np.hypot(p[0] - ux, p[1] - uy) - r))
     return float(min(dists))
+
+
+def circle_distance(point, triplet) -> float:
+    """Distance of `point (2,)` to the circle through the triplet's beacons (inf if collinear)."""
+    p = np.asarray(point, dtype=float)
+    (ax, ay), (bx, by), (cx, cy) = np.asarray(triplet, dtype=float).reshape(3, 2)
+    den = 2 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
+    if abs(den) <= 1e-15:
+        return float("inf")
+    ux = ((ax**2 + ay**2) * (by - cy) + (bx**2 + by**2) * (cy - ay) + (cx**2 + cy**2) * (ay - by)) / den
+    uy = ((ax**2 + ay**2) * (cx - bx) + (bx**2 + by**2) * (ax - cx) + (cx**2 + cy**2) * (bx - ax)) / den
+    return float(abs(np.hypot(p[0] - ux, p[1] - uy) - np.hypot(ax - ux, ay - uy)))
+
+
+def singular_distance(point, triplet) -> float:
+    """Distance of `point (2,)` to the triplet's singular set of Fig. 26: its lines and circle."""
+    return min(line_distance(point, triplet), circle_distance(point, triplet))

@@ -8,9 +8,10 @@ its border so that every point still sees >= 3 within d_MAX (Fig. 51).
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from agents.deployment import polygon as poly_
-from agents.deployment.quality import visible_counts
+from agents.deployment.quality import RANGE_TOL
 
 
 def lattice_density(d_max: float) -> float:
@@ -70,13 +71,16 @@ def triangle_grid(
         far = np.min(np.linalg.norm(candidates[:, None] - inner[None], axis=-1), axis=1) > 1e-9 * d_max
         candidates = candidates[far]
     chosen: list[int] = []
+    radius = d_max * (1 + RANGE_TOL)
     for _ in range(20):  # re-derive the faces with the chosen circles until none lacks a beacon
         beacons = np.concatenate([inner, candidates[chosen]])
         checks = np.concatenate([poly_.sample(poly, check_per_side), arrangement_points(poly, beacons, d_max)])
-        deficit = np.maximum(0, 3 - visible_counts(checks, beacons, d_max))
-        if not deficit.any():
+        seen = cKDTree(beacons).query_ball_point(checks, radius, return_length=True)
+        short = seen < 3
+        if not short.any():
             break
-        sees = np.linalg.norm(checks[:, None] - candidates[None], axis=-1) <= d_max  # (P, C)
+        checks, deficit = checks[short], 3 - seen[short]
+        sees = np.linalg.norm(checks[:, None] - candidates[None], axis=-1) <= radius  # (P, C)
         while deficit.any():
             gain = (sees & (deficit > 0)[:, None]).sum(axis=0)
             gain[chosen] = 0
@@ -102,7 +106,8 @@ def arrangement_points(polygon, centres, radius: float, offset: float = 1e-7) ->
     c = np.asarray(centres, dtype=float).reshape(-1, 2)
     vertices = [poly, c]
     if len(c) > 1:
-        i, j = np.triu_indices(len(c), 1)
+        pairs = cKDTree(c).query_pairs(2 * radius, output_type="ndarray")
+        i, j = (pairs[:, 0], pairs[:, 1]) if len(pairs) else (np.zeros(0, int), np.zeros(0, int))
         d = np.linalg.norm(c[j] - c[i], axis=1)
         ok = (d > 0) & (d <= 2 * radius)
         i, j, d = i[ok], j[ok], d[ok]

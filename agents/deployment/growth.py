@@ -7,12 +7,16 @@ see `Network.localize_at`):
   aligned with the anchors, added nearest-first (the a-priori minimum-density pattern).
 - "random" (Bulusu et al., Algorithm 2): a uniformly random point of Omega.
 - "max" (Algorithm 3): the sample point of largest predicted variance.
-- "grid" (Bulusu et al.): the centre-most point of the square (side d_MAX / 2) of largest
-  cumulative predicted variance.
+- "grid" (Bulusu et al.): the centre of the square (side d_MAX / 2) of largest cumulative
+  predicted variance (saturated at the cap).
 - "algorithm4" / "algorithm5": self-configuring deployment. Each triangle's edge (A, B) opposite
-  C is a design task; A and B each design a candidate (`design.design`, A and B as designer in
-  turn) and agree on their average (`consensus`). Tasks run breadth-first from the anchors'
-  triangle; a new beacon D creates the tasks (A, D) opposite B and (D, B) opposite A.
+  C is a design task; A and B each design a candidate (`design.design_candidate`, A and B as
+  designer in turn) and agree on their average (`consensus`, over a channel losing `loss` of the
+  messages). Tasks run breadth-first from the anchors' triangle; a new beacon D creates the
+  tasks (A, D) opposite B and (D, B) opposite A. When the tasks run out before Omega is covered
+  (along the border, where Omega-bar leaves Omega), the edges near the holes are retried with
+  the exclusion radius shrunk by `params.REPAIR_SHRINK` (down to `params.REPAIR_FLOOR` of it),
+  keeping only designs within d_MAX of an uncovered point.
 
 The baselines only consider points where a new beacon could localize itself (rejection for
 "random", next-best for "max" and "grid"); a point with variance inf counts as the cap.
@@ -28,7 +32,7 @@ import numpy as np
 from agents.deployment import consensus as cons
 from agents.deployment import params as P
 from agents.deployment import polygon as poly_
-from agents.deployment.design import design, singular_distance
+from agents.deployment.design import design_candidate
 from agents.deployment.grid import triangle_grid
 from agents.deployment.network import Network
 from agents.deployment.quality import add_beacon_variance, placement_quality, point_variance
@@ -51,7 +55,7 @@ class Config:
     budget: int = P.BUDGET
     threshold: float = P.GOOD_VARIANCE
     cap: float = P.VARIANCE_CAP
-    loss: float = 0.2
+    loss: float = P.GROWTH_LOSS
 
     def validated(self):
         if self.d_max <= 0:
@@ -69,7 +73,6 @@ class Step:
     candidates: np.ndarray  # (k, 2): the designers' own candidates (algorithms 4/5) or the point
     designers: tuple = ()
     triplet: tuple = ()  # designing triplet (algorithms 4/5)
-    singular_distance: float = np.nan
     consensus_ticks: int = 0
 
 
@@ -84,24 +87,44 @@ class Growth:
     steps: list[Step] = field(default_factory=list)
     history: list[np.ndarray] = field(default_factory=list)  # variance after each step
     covered_at: int | None = None  # beacon count when Omega became covered
+    trajectory: list[dict] = field(default_factory=list)  # metrics after each beacon count
 
     def metrics(self, cfg: Config, polygon: np.ndarray) -> dict:
-        inside = int(np.count_nonzero(poly_.contains(polygon, self.network.positions, 1e-9)))
-        q = placement_quality(self.variance, inside, poly_.area(polygon), cfg.threshold, cfg.cap)
-        return {
-            "beacons": len(self.network),
-            "U": q.U,
-            "mean_variance": q.mean_variance,
-            f"fraction_below_{cfg.threshold:g}": q.fraction_below,
-            "covered": q.covered,
-            "density": q.density,
-            "max_hops": int(self.network.hops.max()),
-            "beacons_for_coverage": self.covered_at,
-        }
+        """Metrics of the current network (see `measure`)."""
+        return measure(self.network, self.variance, cfg, polygon) | {"beacons_for_coverage": self.covered_at}
+
+    def at(self, n: int) -> dict:
+        """Metrics when the network had `n` beacons (its last state if it never grew that far)."""
+        rows = [r for r in self.trajectory if r["beacons"] <= n]
+        return rows[-1]
 
 
-def grow(strategy: str, cfg: Config, seed: int, keep_history: bool = False, stop_when_covered: bool = True) -> Growth:
-    """Run `strategy` from the anchors until Omega's sample points all see >= 3 beacons (or budget)."""
+def measure(net: Network, variance: np.ndarray, cfg: Config, polygon: np.ndarray) -> dict:
+    """Placement quality of a network over the sampled Omega.
+
+    "U" is Eq. 30 (max over the sample points of the min over usable triplets), inf when a point
+    is uncovered; "mean_variance" averages the variance saturated at `cfg.cap` (uncovered points
+    count as the cap); "fraction_below_<t>" counts points below the threshold; "density" is rho.
+    """
+    inside = int(np.count_nonzero(poly_.contains(polygon, net.positions, 1e-9)))
+    q = placement_quality(variance, inside, poly_.area(polygon), cfg.threshold, cfg.cap)
+    return {
+        "beacons": len(net),
+        "U": q.U,
+        "mean_variance": q.mean_variance,
+        f"fraction_below_{cfg.threshold:g}": q.fraction_below,
+        "covered": q.covered,
+        "density": q.density,
+        "max_hops": int(net.hops.max()),
+    }
+
+
+def grow(strategy: str, cfg: Config, seed: int, keep_history: bool = False, min_beacons: int = 0) -> Growth:
+    """Run `strategy` from the anchors until Omega is covered and the network has `min_beacons`.
+
+    Covered: every sample point has a finite variance. Stops earlier when the budget is spent or
+    the strategy has no acceptable point left. `keep_history` keeps the map after every step.
+    """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy: expected one of {STRATEGIES}, got {strategy!r}")
     polygon = cfg.validated()
@@ -111,11 +134,12 @@ def grow(strategy: str, cfg: Config, seed: int, keep_history: bool = False, stop
     variance = point_variance(points, net.positions, net.covariances, cfg.bearing_var, cfg.d_max)
     g = Growth(strategy, net, points, variance)
     chooser = _CHOOSERS[strategy](cfg, polygon, rng)
+    g.trajectory.append(measure(net, g.variance, cfg, polygon))
     while len(net) < cfg.budget:
         if np.isfinite(g.variance).all():
             if g.covered_at is None:
                 g.covered_at = len(net)
-            if stop_when_covered:
+            if len(net) >= min_beacons:
                 break
         step = chooser(net, g.variance, points)
         if step is None:
@@ -126,6 +150,7 @@ def grow(strategy: str, cfg: Config, seed: int, keep_history: bool = False, stop
         k = net.add(step.position, cov, tri)
         g.variance = add_beacon_variance(points, g.variance, net.positions, net.covariances, cfg.bearing_var, cfg.d_max, k)
         g.steps.append(step)
+        g.trajectory.append(measure(net, g.variance, cfg, polygon))
         if keep_history:
             g.history.append(g.variance.copy())
     if g.covered_at is None and np.isfinite(g.variance).all():
@@ -210,41 +235,65 @@ def _grid(cfg: Config, polygon, rng):
 
 def _self_configuring(algorithm: int):
     def make(cfg: Config, polygon, rng):
-        tasks: deque = deque([(0, 1, 2), (1, 2, 0), (2, 0, 1)])
+        triangles = [(0, 1, 2)]
+        tasks: deque = deque(_edges((0, 1, 2)))
+        state = {"separation": cfg.separation, "repair": False}
 
         def choose(net: Network, variance, points):
-            while tasks:
-                ia, ib, ic = tasks.popleft()
-                own = []
-                for me, partner in ((ia, ib), (ib, ia)):
-                    tri = net.positions[[me, partner, ic]]
-                    d = design(
-                        tri, net.covariances[[me, partner, ic]], net.positions, polygon, cfg.d_max,
-                        cfg.bearing_var, cfg.separation, algorithm,
-                    )
-                    own.append(d.position)
-                if any(p is None for p in own):
-                    continue
-                states = [cons.start(ia, ib, own[0]), cons.start(ib, ia, own[1])]
-                states, trace, _ = cons.simulate(states, cons.step, cfg.loss, rng, P.CONSENSUS_TICKS)
-                if not all(s.done for s in states):
-                    tasks.append((ia, ib, ic))  # retry later: the link was too lossy this time
-                    continue
-                agreed = np.asarray(states[0].decided)
-                if not _localizable(net, agreed, cfg):
-                    continue
-                new = len(net)
-                tasks.append((ia, new, ib))
-                tasks.append((new, ib, ia))
-                tri = net.positions[[ia, ib, ic]]
-                return Step(
-                    agreed, np.asarray(own), (ia, ib), (ia, ib, ic), singular_distance(agreed, tri), len(trace) - 1
-                )
-            return None
+            while True:
+                step = _next_design(net, variance, points, tasks, triangles, state, cfg, polygon, rng, algorithm)
+                if step is not None or np.isfinite(variance).all():
+                    return step
+                # Stalled before coverage (typically along the border, Fig. 51): retry every
+                # triangle's edges with a smaller exclusion radius, accepting only designs that
+                # reach an uncovered point.
+                if state["separation"] <= P.REPAIR_FLOOR * cfg.separation:
+                    return None
+                state["separation"] *= P.REPAIR_SHRINK
+                state["repair"] = True
+                # only edges whose designers are near a hole can place a beacon that reaches it
+                holes = points[~np.isfinite(variance)]
+                near = np.min(np.linalg.norm(net.positions[:, None] - holes[None], axis=-1), axis=1) <= 2 * cfg.d_max
+                tasks.extend(e for t in triangles for e in _edges(t) if near[e[0]] and near[e[1]])
 
         return choose
 
     return make
+
+
+def _edges(t):
+    a, b, c = t
+    return [(a, b, c), (b, c, a), (c, a, b)]
+
+
+def _next_design(net, variance, points, tasks, triangles, state, cfg, polygon, rng, algorithm):
+    uncovered = points[~np.isfinite(variance)]
+    while tasks:
+        ia, ib, ic = tasks.popleft()
+        own = []
+        for me, partner in ((ia, ib), (ib, ia)):
+            d = design_candidate(
+                net.positions[[me, partner, ic]], net.covariances[[me, partner, ic]], net.positions, polygon,
+                cfg.d_max, cfg.bearing_var, state["separation"], algorithm,
+            )
+            own.append(d.position)
+        if any(p is None for p in own):
+            continue
+        states = [cons.start(ia, ib, own[0]), cons.start(ib, ia, own[1])]
+        states, trace, _ = cons.simulate(states, cons.step, cfg.loss, rng, P.CONSENSUS_TICKS)
+        if not all(s.done for s in states):
+            tasks.append((ia, ib, ic))  # retry later: the link was too lossy this time
+            continue
+        agreed = np.asarray(states[0].decided)
+        if state["repair"] and not np.any(np.linalg.norm(uncovered - agreed, axis=1) <= cfg.d_max):
+            continue
+        if not _localizable(net, agreed, cfg):
+            continue
+        new = len(net)
+        triangles.append((ia, new, ib))
+        tasks.extend([(ia, new, ib), (new, ib, ia)])
+        return Step(agreed, np.asarray(own), (ia, ib), (ia, ib, ic), len(trace) - 1)
+    return None
 
 
 _CHOOSERS = {

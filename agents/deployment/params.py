@@ -30,13 +30,18 @@ triplet (Fig. 29): with d_MAX alone no new beacon could triangulate, so beacons 
 integrate) get a longer range; robots keep d_MAX.
 """
 
-SEPARATION = 0.5 * D_MAX
-"""Omega-bar excludes points closer than this to an existing beacon ("taken locations")."""
+SEPARATION = D_MAX / math.sqrt(3.0)
+"""Omega-bar excludes points closer than this to an existing beacon ("taken locations").
+
+d_MAX / sqrt(3) is the circumradius of a grid triangle: a beacon nearer than that to another lies
+in cells that beacon already serves. Anything <= d_MAX / 2 admits the midpoint of the designers'
+edge, where (with the correct variance, finite on the beacon lines) Algorithm 4's minimum sits.
+"""
 
 GRID_POINTS = 100
 """Sample points per side of the unit square for maps and metrics (cell centres)."""
 
-BUDGET = 60
+BUDGET = 150
 """Beacon budget of one growth run (anchors included)."""
 
 UNIT_SQUARE = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
@@ -51,14 +56,35 @@ ANCHORS = (
 CONSENSUS_LOSS = (0.0, 0.2, 0.5)
 """Message-loss probabilities of the consensus demonstration."""
 
+GROWTH_LOSS = 0.2
+"""Message loss on the designers' link while the self-configuring networks grow."""
+
 CONSENSUS_TICKS = 200
 """Tick limit of one consensus run (the acknowledged exchange needs a handful)."""
 
-SEARCH_COARSE = 17
-"""Coarse-to-fine candidate search: points per side of each level's lattice."""
+SEARCH_COARSE = 41
+"""Coarse-to-fine candidate search: points per side of the first lattice (about 6 mm apart)."""
 
-SEARCH_LEVELS = 4
+SEARCH_FINE = 9
+"""Coarse-to-fine candidate search: points per side of each refinement lattice."""
+
+SEARCH_LEVELS = 6
 """Coarse-to-fine candidate search: refinement levels after the coarse one."""
 
-SEARCH_KEEP = 4
+SEARCH_KEEP = 8
 """Coarse-to-fine candidate search: best points refined at each level."""
+
+REPAIR_SHRINK = 0.8
+"""Self-configuring growth stalled before coverage: shrink the exclusion radius by this ..."""
+
+REPAIR_FLOOR = 0.4
+"""... down to this fraction of SEPARATION."""
+
+CONSENSUS_TRIALS = 200
+"""Agreements per loss probability in the experiment's consensus statistics."""
+
+HOP_RUNS = 400
+"""Monte Carlo re-deployments of Algorithm 5's network in the hop analysis."""
+
+TICK_BUDGET_S = 0.050
+"""One beacon tick: a candidate design must fit in it (benchmark)."""

@@ -23,9 +23,6 @@ def validate_polygon(vertices, name: str = "polygon") -> np.ndarray:
     edges = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
     if np.any(edges <= 0):
         raise ValueError(f"{name}: repeated consecutive vertex")
-    signed = _signed_area(p)
-    if abs(signed) <= 1e-12 * max(1.0, float(np.ptp(p)) ** 2):
-        raise ValueError(f"{name}: zero area")
     for i in range(k):
         a, b = p[i], p[(i + 1) % k]
         for j in range(i + 1, k):
@@ -33,6 +30,9 @@ def validate_polygon(vertices, name: str = "polygon") -> np.ndarray:
                 continue  # adjacent edges share a vertex
             if _segments_intersect(a, b, p[j], p[(j + 1) % k]):
                 raise ValueError(f"{name}: not simple (edge {i} crosses edge {j})")
+    signed = _signed_area(p)
+    if abs(signed) <= 1e-12 * max(1.0, float(np.ptp(p)) ** 2):
+        raise ValueError(f"{name}: zero area")
     return p if signed > 0 else p[::-1].copy()
 
 

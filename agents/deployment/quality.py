@@ -19,6 +19,8 @@ import numpy as np
 from agents.localization import bearings_to, total_covariance
 
 RULES = ("best", "closest")
+RANGE_TOL = 1e-9
+"""Relative slack on "within d_max": lattice neighbours sit at exactly d_max, up to rounding."""
 _CHUNK = 1 << 17  # entries per batched covariance call: bounds memory, keeps numpy busy
 
 
@@ -41,12 +43,14 @@ def triplet_covariance(points, triplets, covariances, bearing_var: float) -> np.
     pts = np.asarray(points, dtype=float)
     pose = np.concatenate([pts, np.zeros(pts.shape[:-1] + (1,))], axis=-1)
     bearings = bearings_to(pose, triplets)
-    return total_covariance(triplets, bearings, covariances, bearing_var)[..., :2, :2]
+    with np.errstate(divide="ignore", invalid="ignore"):  # singular points come back inf/NaN
+        return total_covariance(triplets, bearings, covariances, bearing_var)[..., :2, :2]
 
 
 def mean_variance(cov: np.ndarray) -> np.ndarray:
     """(var_x + var_y) / 2 of covariances `(..., 2, 2)`; inf where NaN or not positive."""
-    v = 0.5 * (cov[..., 0, 0] + cov[..., 1, 1])
+    with np.errstate(invalid="ignore"):
+        v = 0.5 * (cov[..., 0, 0] + cov[..., 1, 1])
     return np.where(np.isfinite(v) & (v > 0), v, np.inf)
 
 
@@ -60,7 +64,7 @@ def candidate_triplets(beacons: np.ndarray, d_max: float, must_include: int | No
     n = len(b)
     if n < 3:
         return np.zeros((0, 3), dtype=int)
-    near = np.linalg.norm(b[:, None] - b[None], axis=-1) <= 2.0 * d_max
+    near = np.linalg.norm(b[:, None] - b[None], axis=-1) <= 2.0 * d_max * (1 + RANGE_TOL)
     np.fill_diagonal(near, False)
     out = []
     firsts = range(n) if must_include is None else [must_include]
@@ -108,7 +112,8 @@ def point_variance(
     if len(b) < 3 or m == 0:
         return (best, chosen) if return_triplet else best
     dist = np.linalg.norm(pts[:, None, :] - b[None], axis=-1)
-    usable = dist <= d_max
+    # a robot standing on a beacon has no bearing to it
+    usable = (dist <= d_max * (1 + RANGE_TOL)) & (dist > RANGE_TOL * d_max)
     if rule == "closest":
         order = np.argsort(dist, axis=1, kind="stable")[:, :3]
         ok = np.take_along_axis(usable, order, axis=1).all(axis=1)
@@ -148,7 +153,7 @@ def add_beacon_variance(points, variance, beacons, beacon_var, bearing_var: floa
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     out = np.array(variance, dtype=float, copy=True)
     b = np.asarray(beacons, dtype=float)
-    near = np.flatnonzero(np.linalg.norm(pts - b[new], axis=1) <= d_max)
+    near = np.flatnonzero(np.linalg.norm(pts - b[new], axis=1) <= d_max * (1 + RANGE_TOL))
     t = candidate_triplets(b, d_max, must_include=new)
     if len(near) and len(t):
         out[near] = np.minimum(out[near], point_variance(pts[near], b, beacon_var, bearing_var, d_max, triplets=t))
@@ -161,7 +166,7 @@ def visible_counts(points, beacons, d_max: float) -> np.ndarray:
     b = np.asarray(beacons, dtype=float).reshape(-1, 2)
     if len(b) == 0:
         return np.zeros(len(pts), dtype=int)
-    return np.count_nonzero(np.linalg.norm(pts[:, None] - b[None], axis=-1) <= d_max, axis=1)
+    return np.count_nonzero(np.linalg.norm(pts[:, None] - b[None], axis=-1) <= d_max * (1 + RANGE_TOL), axis=1)
 
 
 @dataclass(frozen=True)
@@ -169,9 +174,9 @@ class Quality:
     """Placement quality of a beacon set over the sampled Omega (all variances in m^2)."""
 
     U: float
-    """Eq. 30: max over Omega of the min over usable triplets, saturated at the cap."""
+    """Eq. 30: max over Omega of the min over usable triplets (inf if a point is uncovered)."""
     mean_variance: float
-    """Mean of the saturated variance over the sample points."""
+    """Mean of the variance saturated at the cap over the sample points."""
     fraction_below: float
     """Fraction of sample points whose variance is below the threshold."""
     covered: float
@@ -185,7 +190,7 @@ def placement_quality(variance, n_beacons_inside: int, area: float, threshold: f
     v = np.asarray(variance, dtype=float)
     sat = np.minimum(v, cap)
     return Quality(
-        U=float(sat.max()),
+        U=float(v.max()),
         mean_variance=float(sat.mean()),
         fraction_below=float(np.mean(v < threshold)),
         covered=float(np.mean(np.isfinite(v))),

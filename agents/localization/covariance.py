@@ -32,11 +32,15 @@ _BLOCK = 8192
 
 
 def _rows(bx: np.ndarray, by: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(u, v, r^2) of the bearing equation of beacons (bx, by) at robot position (x, y)."""
+    """(u, v, r^2) of the bearing equation of beacons (bx, by) at robot position (x, y).
+
+    A robot standing on a beacon (r = 0) has no bearing to it: u, v are NaN there, quietly.
+    """
     dx = bx - x
     dy = by - y
     r2 = dx * dx + dy * dy
-    return dy / r2, -dx / r2, r2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return dy / r2, -dx / r2, r2
 
 
 def _adjugate(u: np.ndarray, v: np.ndarray) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray]:
@@ -155,9 +159,10 @@ def total_covariance(beacons: np.ndarray, bearings: np.ndarray, beacon_var, bear
     tri = total(beacons, bearings)
     b = np.broadcast_to(beacons, lead + (3, 2))
     u, v, r2 = _rows(np.moveaxis(b[..., 0], -1, 0), np.moveaxis(b[..., 1], -1, 0), tri.position[..., 0], tri.position[..., 1])
-    s = _equation_variances(kind, bvar, avar, u, v, r2)
-    cols, det = _adjugate(u, v)
-    return _sandwich(cols, det, s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = _equation_variances(kind, bvar, avar, u, v, r2)
+        cols, det = _adjugate(u, v)
+        return _sandwich(cols, det, s)
 
 
 class VarianceMap(NamedTuple):

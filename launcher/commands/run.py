@@ -9,7 +9,7 @@ from launcher.commands.arguments import positive_float, seed
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=None, help="MCAP file to write (default: recordings/<run>.mcap)")
+    parser.add_argument("--out", type=Path, default=None, help="MCAP file to write, replaced if it exists (default: out/<scenario>-seed<N>.mcap)")
     parser.add_argument("--seed", type=seed, default=None, help="run seed (default: the scenario's)")
     parser.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: the scenario's)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")

@@ -1,0 +1,179 @@
+"""Zenoh sessions for a run: a loopback router, client sessions, control-plane publishers.
+
+Open a session only inside the process that uses it (a fork after ``zenoh.open`` hangs the
+child). Multicast scouting is off and every endpoint is an explicit ``tcp/127.0.0.1:PORT``, so
+a run never finds, or is found by, anything else on the machine.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import queue
+import socket
+from collections.abc import Callable, Iterator
+
+import msgspec
+import zenoh
+
+from bus import codec, keys
+
+#: Liveliness lease (ms): a hung process's token disappears after about this long. A killed one's
+#: goes at once (its TCP link closes); a shorter lease made CPU-starved processes look dead
+#: while hundreds of agents started on 2 cores.
+LEASE_MS = 10000
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def endpoint(port: int) -> str:
+    """``tcp/127.0.0.1:<port>``."""
+    return f"tcp/127.0.0.1:{port}"
+
+
+def config(*, mode: str, listen: str | None = None, connect: str | None = None) -> zenoh.Config:
+    """A Zenoh config: ``mode`` ``"router"`` or ``"client"``, scouting off, explicit endpoints."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+    if listen is not None:
+        conf.insert_json5("listen/endpoints", json.dumps([listen]))
+    else:
+        conf.insert_json5("listen/endpoints", "[]")
+    if connect is not None:
+        conf.insert_json5("connect/endpoints", json.dumps([connect]))
+        # Keep trying while the router comes up instead of failing at once.
+        conf.insert_json5("connect/timeout_ms", "30000")
+    if mode == "router":
+        # A run may start hundreds of clients in a burst.
+        conf.insert_json5("transport/unicast/accept_pending", "1000")
+        conf.insert_json5("transport/unicast/max_sessions", "10000")
+    return conf
+
+
+@contextlib.contextmanager
+def router(port: int | None = None) -> Iterator[str]:
+    """Run a Zenoh router on 127.0.0.1 for the duration of the block; yields its endpoint."""
+    where = endpoint(port if port is not None else free_port())
+    session = zenoh.open(config(mode="router", listen=where))
+    try:
+        yield where
+    finally:
+        session.close()
+
+
+@contextlib.contextmanager
+def client(connect: str) -> Iterator[zenoh.Session]:
+    """A client session connected to the router at ``connect``; closed at the end of the block."""
+    session = zenoh.open(config(mode="client", connect=connect))
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+class Bus:
+    """One process's view of a run: counted, lossless publishers and queue-feeding subscribers.
+
+    Every ``publish`` is counted per full key (:meth:`published` is what ``Stats`` reports).
+    Subscriber callbacks only decode-free enqueue ``(key, payload bytes)``; the process's own
+    thread decodes with a typed decoder and counts what it cannot decode (:meth:`decode`).
+    """
+
+    def __init__(self, session: zenoh.Session, run: str, process: str) -> None:
+        self.session = session
+        self.run = run
+        self.process = process
+        self.inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._counts: dict[str, int] = {}
+        self._subscribers: list[zenoh.Subscriber] = []
+        self._tokens: list[zenoh.LivelinessToken] = []
+        self.malformed = 0
+
+    def key(self, kind: str, name: str | None = None) -> str:
+        return keys.key(self.run, kind, name)
+
+    def publish(self, kind: str, name: str | None, message: msgspec.Struct) -> None:
+        """Publish ``message`` on ``swarm/<run>/<kind>[/<name>]`` (reliable, congestion BLOCK)."""
+        self.publish_key(self.key(kind, name), message)
+
+    def publish_key(self, full: str, message: msgspec.Struct) -> None:
+        """Publish ``message`` on the full key ``full`` (one of :mod:`bus.keys`'s)."""
+        publisher = self._publishers.get(full)
+        if publisher is None:
+            publisher = self.session.declare_publisher(
+                full,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
+            self._publishers[full] = publisher
+        publisher.put(codec.encode(message))
+        self._counts[full] = self._counts.get(full, 0) + 1
+
+    def published(self) -> dict[str, int]:
+        """Full key -> number of messages this process published."""
+        return dict(self._counts)
+
+    def subscribe(self, key_expr: str, sink: Callable[[str, bytes], None] | None = None) -> None:
+        """Subscribe ``key_expr``; each sample goes to ``sink(key, payload)`` (default: the inbox)."""
+        put = sink if sink is not None else (lambda k, p: self.inbox.put((k, p)))
+
+        def callback(sample: zenoh.Sample) -> None:
+            put(str(sample.key_expr), sample.payload.to_bytes())
+
+        self._subscribers.append(self.session.declare_subscriber(key_expr, callback))
+
+    def declare_alive(self, name: str | None = None) -> None:
+        """Declare the liveliness token ``swarm/<run>/alive/<name>`` (default: this process)."""
+        token = self.session.liveliness().declare_token(self.key(keys.ALIVE, name or self.process))
+        self._tokens.append(token)
+
+    def watch_alive(self, callback: Callable[[str, bool], None], process: str | None = None) -> None:
+        """Call ``callback(process, alive)`` when an ``alive/<process>`` token (any process, or only
+        ``process``) appears or vanishes; tokens already present are reported too."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            _, _, name = keys.split(str(sample.key_expr))
+            callback(name or "", sample.kind == zenoh.SampleKind.PUT)
+
+        self._subscribers.append(
+            self.session.liveliness().declare_subscriber(
+                keys.wildcard(self.run, keys.ALIVE) if process is None else self.key(keys.ALIVE, process),
+                on_sample,
+                history=True,
+            )
+        )
+
+    def decode(self, payload: bytes, message_type: type[codec.T], key: str = "?") -> codec.T | None:
+        """Typed decode; a malformed payload is counted, logged to stderr and answered with ``None``."""
+        try:
+            return codec.decode(payload, message_type)
+        except (codec.DecodeError, msgspec.ValidationError) as exc:
+            self.malformed += 1
+            import sys
+
+            print(f"[{self.process}] malformed message on {key}: {exc}", file=sys.stderr, flush=True)
+            return None
+
+    def close(self) -> None:
+        """Undeclare tokens, subscribers and publishers (the session itself is closed by its owner)."""
+        for token in self._tokens:
+            with contextlib.suppress(Exception):
+                token.undeclare()
+        for subscriber in self._subscribers:
+            with contextlib.suppress(Exception):
+                subscriber.undeclare()
+        for publisher in self._publishers.values():
+            with contextlib.suppress(Exception):
+                publisher.undeclare()
+        self._tokens.clear()
+        self._subscribers.clear()
+        self._publishers.clear()

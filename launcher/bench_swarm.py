@@ -1,0 +1,156 @@
+"""``swarm bench swarm --agents N``: start-up, memory, tick rate and recorder throughput of a swarm.
+
+One run of N agents (two thirds beacons on a jittered grid, one third robots circling on the
+thesis's trajectory, localization active) on a square mission sized so each robot sees a few
+beacons and hears its neighbours. Measured in that run: wall time until every agent's liveliness
+token is up, per-process memory (PSS from ``/proc/<pid>/smaps_rollup``, sampled once all are up), ticks
+per second and real-time factor at dt = 0.1 s. Beside it, in the same invocation, the recorder's
+message rate against a bare Zenoh subscriber (``recordings.bench.recorder_throughput``).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from launcher import scenario as scn
+
+#: Beacons per unit area of the bench's mission (one per 0.25 m^2 cell) and the radio/sensor range.
+CELL_M = 0.5
+RANGE_M = 1.0
+
+
+def swarm_scenario(agents: int, duration: float, seed: int = 0) -> scn.Scenario:
+    """A scenario of ``agents`` agents (>= 4): 2/3 beacons, 1/3 robots (at least 1 and 3 beacons)."""
+    robots = max(1, agents // 3)
+    beacons = max(3, agents - robots)
+    side = math.ceil(math.sqrt(beacons)) * CELL_M
+    rng = np.random.default_rng(seed)
+    cols = math.ceil(math.sqrt(beacons))
+    beacon_list = []
+    for i in range(beacons):
+        cx, cy = (i % cols + 0.5) * CELL_M, (i // cols + 0.5) * CELL_M
+        jx, jy = rng.uniform(-0.3, 0.3, 2) * CELL_M
+        beacon_list.append(scn.Beacon(id=f"b{i}", position=(float(cx + jx), float(cy + jy)), variance=1e-4))
+    robot_list = []
+    rcols = math.ceil(math.sqrt(robots))
+    pitch = side / rcols
+    for i in range(robots):
+        x, y = (i % rcols + 0.5) * pitch, (i // rcols + 0.5) * pitch
+        robot_list.append(scn.Robot(id=f"r{i}", pose=(x - 0.2, y - 0.4, 0.0), path=scn.ThesisPath(after="turn")))
+    return scn.validate(
+        scn.Scenario(
+            name=f"bench{agents}",
+            seed=seed,
+            dt=0.1,
+            duration=duration,
+            mission=((-1.0, -1.0), (side + 1.0, -1.0), (side + 1.0, side + 1.0), (-1.0, side + 1.0)),
+            beacons=tuple(beacon_list),
+            robots=tuple(robot_list),
+            sensors=scn.Sensors(bearing_var=0.001, range=RANGE_M),
+            radio=scn.Radio(range=RANGE_M, loss=scn.Bernoulli(p=0.1)),
+        ),
+        "bench",
+    )
+
+
+def pss_kib(pid: int) -> int | None:
+    """Proportional set size of ``pid`` in KiB (``/proc/<pid>/smaps_rollup``), None if gone."""
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def _sample_memory(result: dict[str, Any], pids: dict[str, int]) -> None:
+    samples = {name: pss_kib(pid) for name, pid in pids.items()}
+    agents = [v for name, v in samples.items() if v is not None and name not in ("world", "recorder")]
+    if agents:
+        result["pss_agent_mib_mean"] = float(np.mean(agents)) / 1024
+        result["pss_agent_mib_max"] = float(np.max(agents)) / 1024
+        result["pss_total_mib"] = float(sum(v for v in samples.values() if v is not None)) / 1024
+
+
+def run(quick: bool = False, agents: int = 100) -> dict[str, Any]:
+    """Run the swarm benchmark; ``quick``: 12 agents, 2 simulated seconds, short recorder check."""
+    from launcher import runner
+
+    if quick:
+        agents = min(agents, 12)
+    duration = 2.0 if quick else 10.0
+    s = swarm_scenario(agents, duration)
+    result: dict[str, Any] = {"agents": len(s.beacons) + len(s.robots), "beacons": len(s.beacons), "robots": len(s.robots), "dt": s.dt, "sim_seconds": duration}
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "bench.mcap"
+        # Memory is sampled once every agent is up (sessions open, subscriptions declared).
+        outcome = runner.execute(s, out, on_started=lambda pids: _sample_memory(result, pids))
+        result.update(
+            startup=outcome.startup,
+            alive_s=outcome.alive_s,
+            wall_s=outcome.wall_s,
+            ticks=outcome.completed_ticks,
+            ticks_per_s=outcome.completed_ticks / outcome.wall_s if outcome.wall_s > 0 else float("nan"),
+            rtf=outcome.rtf,
+            stopped=outcome.stopped,
+            failures=len(outcome.failures),
+        )
+        try:
+            from recordings import inspect
+
+            summary = inspect.summarize(out)
+            result["recorded_messages"] = int(sum(summary.get("topics", {}).values()))
+            # Everything the run published went through the recorder while the run lasted.
+            result["recorded_msgs_per_s_in_run"] = result["recorded_messages"] / outcome.wall_s if outcome.wall_s > 0 else float("nan")
+            control = summary.get("control_plane", {})
+            result["control_published"] = control.get("published")
+            result["control_recorded"] = control.get("recorded")
+        except Exception as exc:  # reported, not fatal: the timing numbers stand on their own
+            result["recording_error"] = str(exc)
+    try:
+        from recordings import bench as recorder_bench
+
+        throughput = recorder_bench.recorder_throughput(publishers=4, seconds=0.5 if quick else 2.0)
+        result["recorder"] = throughput
+    except Exception as exc:
+        result["recorder_error"] = str(exc)
+    return result
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The benchmark as a table, with the targets of the issue beside the measurements."""
+
+    def fmt(value: Any, spec: str = ".2f") -> str:
+        return format(value, spec) if isinstance(value, (int, float)) else str(value)
+
+    rows = [
+        ("agents (beacons + robots)", f"{result['agents']} ({result['beacons']} + {result['robots']})"),
+        ("time until all alive (s)", fmt(result.get("alive_s")) + ("   target <= 5 s at 100" if result["agents"] >= 100 else "")),
+        ("  of which recorder / world / agents", " / ".join(fmt(result.get("startup", {}).get(k)) for k in ("recorder", "world", "agents"))),
+        ("PSS per agent, mean / max (MiB)", f"{fmt(result.get('pss_agent_mib_mean'), '.1f')} / {fmt(result.get('pss_agent_mib_max'), '.1f')}"),
+        ("PSS total (MiB)", fmt(result.get("pss_total_mib"), ".0f")),
+        ("ticks / s (dt = 0.1 s)", fmt(result.get("ticks_per_s"), ".1f")),
+        ("real-time factor", fmt(result.get("rtf")) + "   target >= 1 at 300"),
+        ("run ended", f"{result.get('stopped')}, {result.get('failures')} failed processes"),
+    ]
+    if "control_published" in result:
+        rows.append(("control plane published / recorded", f"{result['control_published']} / {result['control_recorded']}"))
+        rows.append(("recorder msgs/s during the run", fmt(result.get("recorded_msgs_per_s_in_run"), ".0f")))
+    recorder = result.get("recorder")
+    if isinstance(recorder, dict):
+        bare = recorder.get("bare_msgs_per_s") or recorder.get("bare")
+        rec = recorder.get("recorder_msgs_per_s") or recorder.get("recorder")
+        ratio = recorder.get("ratio")
+        rows.append(("recorder msgs/s vs bare subscriber", f"{fmt(rec, '.0f')} vs {fmt(bare, '.0f')} (ratio {fmt(ratio)}, target >= 0.8)"))
+        rows.append(("recorder lost", fmt(recorder.get("lost"), "")))
+    elif "recorder_error" in result:
+        rows.append(("recorder throughput", f"not measured: {result['recorder_error']}"))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)

@@ -1,0 +1,396 @@
+"""Launch one run: router, recorder, world and one process per agent; supervise; stop in order.
+
+Order of a run (design notes, "Processes"): a Zenoh router on a free loopback port (or
+``--connect``); the recorder, waited for until its ``alive/recorder`` token is up; the world,
+waited for likewise; the agents, started in batches whose tokens are waited for (a burst of
+hundreds of connections overflows the router's accept queue); then the world runs the lockstep
+clock while the launcher prints progress and watches for crashed children. At the end, or on
+SIGINT/SIGTERM: agents and world stop, the launcher publishes its ``Stats`` and
+``control/stop``, the recorder finishes the MCAP file, every child is joined.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import queue
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from bus import keys
+from launcher import scenario as scn
+from launcher.errors import UsageError
+
+#: Agents connecting at once (started, liveliness token not yet seen): the router's accept
+#: queue overflows when hundreds connect in one burst.
+BATCH = 48
+#: Wall seconds to wait for a batch of processes to declare their liveliness tokens.
+START_TIMEOUT_S = 60.0
+#: Wall seconds the recorder gets to finish the file after ``control/stop``.
+RECORDER_FINISH_S = 60.0
+
+
+class RunResult(msgspec.Struct):
+    """What a finished run reports (the CLI prints it; tests and the benchmark read it)."""
+
+    path: str
+    run: str
+    agents: int
+    ticks: int
+    completed_ticks: int
+    alive_s: float
+    wall_s: float
+    sim_s: float
+    rtf: float
+    stopped: str  # "completed", "signal", "world failed"
+    failures: list[tuple[str, int]]
+    pids: dict[str, int]
+    #: Wall seconds of each start-up phase: recorder, world, agents (their sum is ``alive_s``).
+    startup: dict[str, float] = {}
+
+
+def run_id(s: scn.Scenario) -> str:
+    """The run's key chunk: a function of the scenario and seed only (it is part of the digest)."""
+    return keys.check_name(f"{s.name}-s{s.seed}", "run id")
+
+
+def default_out(s: scn.Scenario) -> Path:
+    """``./out/<scenario>-seed<N>.mcap``."""
+    return Path("out") / f"{s.name}-seed{s.seed}.mcap"
+
+
+def _recorder_target() -> str | None:
+    try:
+        from recordings import recorder
+    except ImportError:
+        return None
+    return "recordings.recorder.record" if hasattr(recorder, "record") else None
+
+
+@contextlib.contextmanager
+def _router(connect: str | None) -> Iterator[str]:
+    from bus import session
+
+    if connect is not None:
+        yield connect
+    else:
+        with session.router() as endpoint:
+            yield endpoint
+
+
+def _metadata(s: scn.Scenario, run: str) -> dict[str, str]:
+    from importlib import metadata
+
+    meta = dict(scn.describe(s))
+    meta["run"] = run
+    for dist in ("beaconswarm", "eclipse-zenoh", "numpy", "msgspec", "mcap"):
+        with contextlib.suppress(metadata.PackageNotFoundError):
+            meta[f"version.{dist}"] = metadata.version(dist)
+    return meta
+
+
+class _Signals:
+    """SIGINT/SIGTERM set a flag for the launcher's loop (restored afterwards)."""
+
+    def __init__(self) -> None:
+        self.flag = threading.Event()
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, lambda *_: self.flag.set())
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+
+
+def execute(
+    s: scn.Scenario,
+    out: Path,
+    *,
+    realtime: bool = False,
+    connect: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stall_s: float | None = None,
+    on_started: Callable[[dict[str, int]], None] | None = None,
+) -> RunResult:
+    """Run scenario ``s`` to completion (or until SIGINT/SIGTERM), recording to ``out``."""
+    from bus import messages, session
+    from launcher.supervisor import Supervisor, context
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.is_file():
+        out.unlink()  # --out names the file to write; a previous recording there is replaced
+    run = run_id(s)
+    recorder = _recorder_target()
+    if recorder is None:
+        print("swarm: warning: recordings.recorder is not available; running without a recording", file=sys.stderr)
+    ctx = context()  # the forkserver starts before any Zenoh session exists in this process
+    supervisor = Supervisor(ctx)
+    beacons, robots = scn.agent_ids(s, "beacon"), scn.agent_ids(s, "robot")
+    agents = beacons + robots
+    beacon_set = set(beacons)
+    last_tick = scn.n_ticks(s)
+    completed = -1
+    stopped = "completed"
+    t0 = time.monotonic()
+    alive_s = float("nan")
+    run_t0 = t0
+    wall_s = float("nan")
+    phases: dict[str, float] = {"recorder": 0.0}
+
+    with _Signals() as signals, _router(connect) as endpoint, session.client(endpoint) as zs:
+        bus = session.Bus(zs, run, "launcher")
+        alive: set[str] = set()
+        lock = threading.Lock()
+
+        def on_alive(process: str, up: bool) -> None:
+            with lock:
+                (alive.add if up else alive.discard)(process)
+
+        bus.watch_alive(on_alive)
+        ticks: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        bus.subscribe(bus.key(keys.CLOCK), lambda k, p: ticks.put(p))
+
+        def await_alive(names: list[str], timeout: float = START_TIMEOUT_S) -> list[str]:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and not signals.flag.is_set():
+                with lock:
+                    missing = [n for n in names if n not in alive]
+                if not missing:
+                    return []
+                if any(supervisor.processes[n].exitcode is not None for n in missing if n in supervisor.processes):
+                    break
+                time.sleep(0.01)
+            with lock:
+                return [n for n in names if n not in alive]
+
+        try:
+            if recorder is not None:
+                supervisor.start(
+                    "recorder",
+                    recorder,
+                    death_signal=signal.SIGTERM,
+                    connect=endpoint,
+                    run=run,
+                    path=out,
+                    metadata=_metadata(s, run),
+                    attachments={"scenario.toml": scn.to_toml_bytes(s)},
+                )
+                if await_alive(["recorder"]):
+                    raise RuntimeError("the recorder did not come up (no alive/recorder token)")
+            # Announced once the recorder listens, like everything the run publishes.
+            bus.publish(keys.HELLO, "launcher", messages.Hello(sim_ns=0, id="launcher", kind="launcher", pid=os.getpid()))
+            world_kwargs: dict[str, Any] = dict(connect=endpoint, run=run, s=s, realtime=realtime)
+            if stall_s is not None:
+                world_kwargs["stall_s"] = stall_s
+            phases["recorder"] = time.monotonic() - t0
+            supervisor.start("world", "agents.world.main", **world_kwargs)
+            if await_alive(["world"]):
+                raise RuntimeError("the world process did not come up")
+            phases["world"] = time.monotonic() - t0 - phases["recorder"]
+            # A sliding window of connecting agents: at most BATCH started but not yet alive.
+            pending = list(agents)
+            started: list[str] = []
+            deadline = time.monotonic() + START_TIMEOUT_S + len(agents) * 0.05
+            while time.monotonic() < deadline and not signals.flag.is_set():
+                with lock:
+                    up = sum(1 for a in started if a in alive)
+                if not pending and up == len(started):
+                    break
+                for _ in range(min(len(pending), BATCH - (len(started) - up))):
+                    agent = pending.pop(0)
+                    target = "agents.beacon.main" if agent in beacon_set else "agents.robot.main"
+                    field = "beacon_id" if agent in beacon_set else "robot_id"
+                    supervisor.start(agent, target, connect=endpoint, run=run, s=s, **{field: agent})
+                    started.append(agent)
+                time.sleep(0.005)
+            with lock:
+                missing = [a for a in agents if a not in alive]
+            if missing:
+                print(f"swarm: warning: {len(missing)} agents did not come up: {', '.join(missing[:5])}", file=sys.stderr)
+            alive_s = time.monotonic() - t0
+            phases["agents"] = alive_s - phases["world"] - phases["recorder"]
+            run_t0 = time.monotonic()
+            if on_started is not None:
+                on_started({name: p.pid or 0 for name, p in supervisor.processes.items()})
+
+            # The world runs the clock; follow its ticks and the children's health.
+            tick_type = messages.Tick
+            while True:
+                try:
+                    payload = ticks.get(timeout=0.1)
+                except queue.Empty:
+                    payload = None
+                while payload is not None:
+                    t = bus.decode(payload, tick_type, "clock")
+                    if t is not None:
+                        completed = max(completed, t.tick)
+                        if progress is not None:
+                            progress(t.tick, last_tick)
+                    try:
+                        payload = ticks.get_nowait()
+                    except queue.Empty:
+                        payload = None
+                for name, code in supervisor.failures():
+                    _report_failure(bus, name, code)
+                if signals.flag.is_set():
+                    stopped = "signal"
+                    break
+                if supervisor.processes["world"].exitcode is not None:
+                    if supervisor.processes["world"].exitcode != 0:
+                        stopped = "world failed"
+                    break
+            wall_s = time.monotonic() - run_t0
+            # Agents finish by themselves after the final tick; anything left is stopped.
+            if stopped == "completed":
+                supervisor.wait(agents, 30.0)
+            supervisor.terminate(agents + ["world"])
+            for name, code in supervisor.failures():
+                _report_failure(bus, name, code)
+        finally:
+            if "world" in supervisor.processes:
+                supervisor.terminate(agents + ["world"])
+            bus.publish(
+                keys.STATS,
+                "launcher",
+                messages.Stats(sim_ns=scn.tick_time_ns(s, max(completed, 0)), process="launcher", published=bus.published(), malformed=bus.malformed),
+            )
+            bus.publish(keys.CONTROL, "stop", messages.Control(sim_ns=scn.tick_time_ns(s, max(completed, 0)), verb="stop"))
+            if "recorder" in supervisor.processes and supervisor.wait(["recorder"], RECORDER_FINISH_S):
+                print("swarm: warning: the recorder did not finish in time; stopping it", file=sys.stderr)
+            supervisor.shutdown()
+            bus.close()
+
+    sim_s = max(completed, 0) * s.dt
+    return RunResult(
+        path=str(out),
+        run=run,
+        agents=len(agents),
+        ticks=last_tick,
+        completed_ticks=completed,
+        alive_s=alive_s,
+        wall_s=wall_s,
+        sim_s=sim_s,
+        rtf=sim_s / wall_s if wall_s > 0 else float("nan"),
+        stopped=stopped,
+        failures=sorted(supervisor.reported.items()),
+        pids={name: p.pid or 0 for name, p in supervisor.processes.items()},
+        startup=phases,
+    )
+
+
+def _report_failure(bus, name: str, code: int) -> None:
+    from bus import messages
+
+    how = f"killed by signal {-code}" if code < 0 else f"exit code {code}"
+    print(f"swarm: {name} crashed ({how})", file=sys.stderr, flush=True)
+    bus.publish(keys.CONTROL, "exited", messages.Control(sim_ns=0, verb="exited", process=name, detail=how))
+
+
+# ---------------------------------------------------------------------- CLI handlers
+
+
+class _Progress:
+    """Ticks done, on stderr: a rewritten line on a terminal, a line per 10 % otherwise."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+        self.shown = -1
+
+    def __call__(self, tick: int, last: int) -> None:
+        percent = 100 * tick // max(last, 1)
+        if self.tty:
+            print(f"\rtick {tick}/{last} ({percent}%)", end="", file=sys.stderr, flush=True)
+        elif percent // 10 > self.shown:
+            self.shown = percent // 10
+            print(f"tick {tick}/{last} ({percent}%)", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.tty:
+            print(file=sys.stderr)
+
+
+def _summary_table(path: Path, result: RunResult) -> str:
+    """The run's numbers, then what the recording says (``recordings.inspect.summarize``)."""
+    rows = [
+        ("agents", str(result.agents)),
+        ("ticks", f"{max(result.completed_ticks, 0)} of {result.ticks}"),
+        ("simulated s", f"{result.sim_s:.2f}"),
+        ("wall s (after start-up)", f"{result.wall_s:.2f}"),
+        ("real-time factor", f"{result.rtf:.2f}"),
+        ("start-up s (all alive)", f"{result.alive_s:.2f}"),
+    ]
+    if result.failures:
+        rows.append(("failed processes", ", ".join(f"{n} ({c})" for n, c in result.failures)))
+    try:
+        from recordings import inspect
+
+        summary = inspect.summarize(path)
+    except Exception as exc:  # the summary is a courtesy; the run itself is over
+        rows.append(("recording summary", f"unavailable: {exc}"))
+        summary = {}
+    radio = summary.get("radio") or {}
+    if radio:
+        dropped = radio.get("dropped") or {}
+        rows.append(("radio sent / delivered", f"{radio.get('sent')} / {radio.get('delivered')}"))
+        rows.append(("radio dropped", ", ".join(f"{k} {v}" for k, v in sorted(dropped.items())) or "none"))
+    control = summary.get("control_plane") or {}
+    if control:
+        rows.append(("control plane published / recorded", f"{control.get('published')} / {control.get('recorded')}"))
+    loc = summary.get("localization") or {}
+    if "rmse" in loc:
+        rows.append(("localization RMSE / max error (m)", f"{_num(loc.get('rmse'))} / {_num(loc.get('max_error'))}"))
+    if summary.get("digest"):
+        rows.append(("digest", str(summary["digest"])))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def _num(value: Any) -> str:
+    return f"{value:.3f}" if isinstance(value, (int, float)) else str(value)
+
+
+def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
+    s = scn.with_overrides(s, seed=args.seed, duration=args.duration)
+    out = args.out if args.out is not None else default_out(s)
+    if out.exists() and out.is_dir():
+        raise UsageError(f"--out: {out} is a directory")
+    shown = _Progress()
+    print(f"swarm: {s.name}: {len(s.beacons)} beacons, {len(s.robots)} robots, {scn.n_ticks(s)} ticks of {s.dt} s, seed {s.seed}", file=sys.stderr)
+    try:
+        result = execute(s, out, realtime=args.realtime, connect=args.connect, progress=shown)
+    except RuntimeError as exc:
+        shown.close()
+        print(f"swarm: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        shown.close()
+    print(f"recording: {result.path}")
+    print(_summary_table(Path(result.path), result))
+    if result.stopped == "signal":
+        print("swarm: stopped by signal; the recording holds the ticks done so far", file=sys.stderr)
+        return 130
+    return 0 if result.stopped == "completed" and not result.failures else 1
+
+
+def demo(args: argparse.Namespace) -> int:
+    """``swarm demo``: the embedded default scenario."""
+    return launch(scn.demo(), args)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``swarm run SCENARIO.toml``: a scenario file, validated before any process starts."""
+    return launch(scn.load(args.scenario), args)

@@ -1,0 +1,133 @@
+"""Process supervision: start every process of a run from a forkserver, watch, stop, reap.
+
+Children come from ``multiprocessing``'s forkserver with the heavy modules preloaded (a fork
+after ``zenoh.open`` hangs, and preloading makes hundreds of starts cheap); each child opens its
+own Zenoh session. Every child asks the kernel for a signal when its parent dies, ignores SIGINT
+(a terminal's Ctrl-C reaches the whole process group; the launcher orchestrates the stop), and
+the launcher joins or kills every child it started: no orphan survives a run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import importlib
+import multiprocessing
+import multiprocessing.forkserver
+import os
+import signal
+import time
+from collections.abc import Iterable
+from multiprocessing.process import BaseProcess
+from typing import Any
+
+#: Modules imported once in the forkserver, shared copy-on-write by every child.
+PRELOAD = [
+    "numpy",
+    "scipy.spatial",
+    "msgspec",
+    "zenoh",
+    "bus.session",
+    "bus.lockstep",
+    "launcher.scenario",
+    "agents.localization",
+    "agents.world",
+    "agents.robot",
+    "agents.beacon",
+]
+_PR_SET_PDEATHSIG = 1
+
+
+def context() -> multiprocessing.context.BaseContext:
+    """The forkserver context with :data:`PRELOAD` (started now, before any Zenoh session opens)."""
+    ctx = multiprocessing.get_context("forkserver")
+    preload = list(PRELOAD)
+    with contextlib.suppress(ImportError):
+        importlib.import_module("recordings.recorder")
+        preload.append("recordings.recorder")
+    ctx.set_forkserver_preload(preload)
+    multiprocessing.forkserver.ensure_running()
+    return ctx
+
+
+def _child(target: str, death_signal: int, kwargs: dict[str, Any]) -> None:
+    """Entry point of every child: die with the parent, leave Ctrl-C to the launcher, run ``target``."""
+    with contextlib.suppress(Exception):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, death_signal)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    module, _, function = target.rpartition(".")
+    body = getattr(importlib.import_module(module), function)
+    profile = os.environ.get("SWARM_PROFILE_DIR")  # debugging aid: one cProfile dump per child
+    if profile:
+        import cProfile
+        import time
+
+        profiler = cProfile.Profile(time.process_time)
+        try:
+            profiler.runcall(body, **kwargs)
+        finally:
+            profiler.dump_stats(os.path.join(profile, f"{multiprocessing.current_process().name}.prof"))
+    else:
+        body(**kwargs)
+
+
+class Supervisor:
+    """The children of one run, by process name, in start order."""
+
+    def __init__(self, ctx: multiprocessing.context.BaseContext | None = None) -> None:
+        self.ctx = ctx or context()
+        self.processes: dict[str, BaseProcess] = {}
+        self.reported: dict[str, int] = {}
+
+    def start(self, name: str, target: str, *, death_signal: int = signal.SIGKILL, **kwargs: Any) -> BaseProcess:
+        """Start ``target`` (``"package.module.function"``) as child ``name`` with ``kwargs``.
+
+        ``death_signal`` reaches the child if the launcher (hence the forkserver) dies without
+        stopping it: SIGKILL by default (a process blocked inside Zenoh cannot run a Python
+        SIGTERM handler), SIGTERM for the recorder so that it can still finish its file.
+        """
+        process = self.ctx.Process(target=_child, args=(target, int(death_signal), kwargs), name=name, daemon=False)
+        process.start()
+        self.processes[name] = process
+        return process
+
+    def running(self, names: Iterable[str] | None = None) -> list[str]:
+        """Names (of ``names``, default all) whose process has not exited."""
+        chosen = self.processes if names is None else names
+        return [n for n in chosen if n in self.processes and self.processes[n].is_alive()]
+
+    def failures(self) -> list[tuple[str, int]]:
+        """Children that exited abnormally (nonzero exit code or a signal), not reported before."""
+        out = []
+        for name, process in self.processes.items():
+            code = process.exitcode
+            if code not in (None, 0) and name not in self.reported:
+                self.reported[name] = code
+                out.append((name, code))
+        return out
+
+    def wait(self, names: Iterable[str], timeout: float) -> list[str]:
+        """Join ``names`` for at most ``timeout`` s in total; returns those still running."""
+        deadline = time.monotonic() + timeout
+        names = list(names)
+        for name in names:
+            self.processes[name].join(max(0.0, deadline - time.monotonic()))
+        return self.running(names)
+
+    def terminate(self, names: Iterable[str], grace: float = 10.0) -> None:
+        """SIGTERM ``names``, join them for ``grace`` s, then SIGKILL and reap any survivor."""
+        names = self.running(names)
+        for name in names:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.processes[name].pid, signal.SIGTERM)
+        left = self.wait(names, grace)
+        for name in left:
+            with contextlib.suppress(ProcessLookupError):
+                self.processes[name].kill()
+        self.wait(left, 5.0)
+
+    def shutdown(self, grace: float = 10.0) -> None:
+        """Stop every child still running (in reverse start order) and reap all of them."""
+        self.terminate(reversed(list(self.processes)), grace)
+        for process in self.processes.values():
+            process.join(1.0)

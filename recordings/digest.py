@@ -1,0 +1,72 @@
+"""The content digest of a recording: equal for two runs of the same scenario and seed.
+
+SHA-256 over every message in canonical order — ``(sim_ns, key below the run prefix, payload)``
+with the payload's :data:`bus.codec.VOLATILE_FIELDS` removed (at any depth) and re-encoded as
+canonical JSON (sorted keys, no spaces) — followed by the stable run metadata and the
+attachments. Arrival order, MCAP sequence numbers, HLC wall times, the run id, pids, hosts and
+package versions do not enter it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from bus.codec import VOLATILE_FIELDS
+from recordings import reader
+
+#: Keys of the ``run`` metadata record that describe the run's content (not the machine).
+STABLE_METADATA = ("scenario", "seed")
+
+_MALFORMED = b"malformed:"
+
+
+def _strip(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _strip(v) for k, v in value.items() if k not in VOLATILE_FIELDS}
+    if isinstance(value, list):
+        return [_strip(v) for v in value]
+    return value
+
+
+def canonical_payload(data: bytes) -> bytes:
+    """Canonical JSON of a payload without volatile fields; a malformed payload is kept as is."""
+    try:
+        value = msgspec.json.decode(data)
+    except msgspec.DecodeError:
+        return _MALFORMED + bytes(data)
+    return json.dumps(_strip(value), sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()
+
+
+def relative_key(key: str) -> str:
+    """``<kind>/<name>`` of ``swarm/<run>/<kind>/<name>`` (the run id is not content)."""
+    parts = key.split("/", 2)
+    return parts[2] if len(parts) == 3 and parts[0] == "swarm" else key
+
+
+def digest_of(messages: Iterable[tuple[int, str, bytes]], run_metadata: dict[str, str] | None = None,
+              attachments: dict[str, bytes] | None = None) -> str:
+    """Hex SHA-256 of ``(sim_ns, key, payload)`` triples in canonical order plus metadata."""
+    entries = sorted((sim_ns, relative_key(key), canonical_payload(data)) for sim_ns, key, data in messages)
+    sha = hashlib.sha256()
+    for sim_ns, key, payload in entries:
+        sha.update(f"{sim_ns}\t{key}\t{len(payload)}\t".encode())
+        sha.update(payload)
+    run_metadata = run_metadata or {}
+    stable = {name: run_metadata[name] for name in STABLE_METADATA if name in run_metadata}
+    sha.update(b"\nmetadata\t" + json.dumps(stable, sort_keys=True).encode())
+    for name, data in sorted((attachments or {}).items()):
+        sha.update(f"\nattachment\t{name}\t{len(data)}\t".encode())
+        sha.update(data)
+    return sha.hexdigest()
+
+
+def digest(path: Path) -> str:
+    """The content digest of the recording at ``path`` (see the module docstring)."""
+    messages = ((r.sim_ns, r.key, r.data) for r in reader.records(path))
+    return digest_of(messages, reader.metadata(path).get("run", {}), reader.attachments(path))

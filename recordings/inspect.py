@@ -1,0 +1,153 @@
+"""``swarm inspect FILE [--json] [--digest]``: what a recording holds, in one pass over it.
+
+The semantic parts read the message kinds of :mod:`bus.messages`: agents from ``Hello``, ticks
+from ``Tick``, the radio from ``Radio`` (transmissions) and ``ChannelReport`` (every receiver's
+delivery and drop decisions), the control plane from ``Stats`` (published) against the file's
+own counts (recorded), localization from ``state/<robot>`` against ``truth/<robot>`` at equal
+``sim_ns``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from bus import keys, messages
+from bus.codec import decoder
+from launcher.errors import UsageError
+from recordings import reader
+from recordings.digest import digest, digest_of
+
+NS_PER_S = 1e9
+
+#: The kinds whose messages :func:`summarize` decodes (everything else is only counted).
+_READ = {kind: messages.message_type(kind) for kind in
+         (keys.HELLO, keys.CLOCK, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH)}
+
+
+def _position_errors(states: dict[tuple[str, int], list[float]], truths: dict[tuple[str, int], tuple]) -> list[float]:
+    """Euclidean error of every estimated robot position that has a truth at the same sim_ns."""
+    return [math.hypot(pose[0] - truths[k][0], pose[1] - truths[k][1]) for k, pose in states.items() if k in truths]
+
+
+def summarize(path: Path) -> dict[str, Any]:
+    """The summary of the recording at ``path`` (see the module docstring); JSON-ready."""
+    topics: Counter[str] = Counter()
+    agents: dict[str, dict[str, Any]] = {}
+    ticks: set[int] = set()
+    sent = delivered = malformed = 0
+    dropped: Counter[str] = Counter()
+    published: Counter[str] = Counter()
+    states: dict[tuple[str, int], list[float]] = {}
+    truths: dict[tuple[str, int], tuple] = {}
+    triples: list[tuple[int, str, bytes]] = []
+    sim_end = 0
+    wall_start: int | None = None
+    wall_end = 0
+    for record in reader.records(path):
+        topics[record.key] += 1
+        triples.append((record.sim_ns, record.key, record.data))
+        sim_end = max(sim_end, record.sim_ns)
+        wall_start = record.publish_ns if wall_start is None else min(wall_start, record.publish_ns)
+        wall_end = max(wall_end, record.publish_ns)
+        try:
+            kind = keys.split(record.key)[1]
+        except ValueError:
+            continue
+        struct = _READ.get(kind)
+        if struct is None:
+            continue
+        try:
+            message = decoder(struct).decode(record.data)
+        except (msgspec.DecodeError, msgspec.ValidationError):
+            malformed += 1
+            continue
+        if isinstance(message, messages.Hello):
+            agents[message.id] = {"id": message.id, "kind": message.kind, "pid": message.pid}
+        elif isinstance(message, messages.Tick):
+            ticks.add(message.tick)
+        elif isinstance(message, messages.Radio):
+            sent += 1
+        elif isinstance(message, messages.ChannelReport):
+            delivered += len(message.delivered)
+            dropped.update(reason for _src, _seq, reason in message.dropped)
+        elif isinstance(message, messages.Stats):
+            published.update(message.published)
+        elif isinstance(message, messages.State):
+            if message.kind == "robot":
+                states[(message.id, message.sim_ns)] = message.pose
+        elif isinstance(message, messages.Truth):
+            truths[(message.id, message.sim_ns)] = message.pose
+    meta = reader.metadata(path)
+    errors = _position_errors(states, truths)
+    sim_seconds = sim_end / NS_PER_S
+    wall_seconds = (wall_end - wall_start) / NS_PER_S if wall_start is not None else 0.0
+    recorded = {k: topics.get(k, 0) for k in published}
+    return {
+        "file": str(path),
+        "run": meta.get("run", {}),
+        "agents": sorted(agents.values(), key=lambda a: a["id"]),
+        "topics": dict(sorted(topics.items())),
+        "messages": sum(topics.values()),
+        "malformed": malformed,
+        "ticks": len(ticks),
+        "sim_seconds": sim_seconds,
+        "wall_seconds": wall_seconds,
+        "rtf": sim_seconds / wall_seconds if wall_seconds > 0 else None,
+        "radio": {"sent": sent, "delivered": delivered, "dropped": dict(sorted(dropped.items()))},
+        "control_plane": {
+            "published": sum(published.values()),
+            "recorded": sum(recorded.values()),
+            "missing": {k: n - recorded[k] for k, n in sorted(published.items()) if recorded[k] < n},
+        },
+        "localization": {
+            "samples": len(errors),
+            "rmse": math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else None,
+            "max_error": max(errors) if errors else None,
+        },
+        "recorder": meta.get("recorder", {}),
+        "digest": digest_of(triples, meta.get("run", {}), reader.attachments(path)),
+    }
+
+
+def _fmt(value: float | None, spec: str = ".3f") -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """The summary as a short human-readable report."""
+    kinds = Counter(a["kind"] for a in s["agents"])
+    radio, control, loc = s["radio"], s["control_plane"], s["localization"]
+    dropped = ", ".join(f"{k} {n}" for k, n in radio["dropped"].items()) or "none"
+    lines = [
+        f"file           {s['file']}",
+        f"agents         {len(s['agents'])} ({', '.join(f'{k} {n}' for k, n in sorted(kinds.items()))})",
+        f"ticks          {s['ticks']}   sim {s['sim_seconds']:.3f} s   wall {s['wall_seconds']:.3f} s   rtf {_fmt(s['rtf'], '.2f')}",
+        f"messages       {s['messages']} on {len(s['topics'])} keys ({s['malformed']} malformed)",
+        f"radio          sent {radio['sent']}, delivered {radio['delivered']}, dropped: {dropped}",
+        f"control plane  published {control['published']}, recorded {control['recorded']}"
+        + (f", missing {sum(control['missing'].values())}" if control["missing"] else ""),
+        f"localization   rmse {_fmt(loc['rmse'])} m, max error {_fmt(loc['max_error'])} m over {loc['samples']} states",
+        f"digest         {s['digest']}",
+    ]
+    return "\n".join(lines)
+
+
+def main(args: argparse.Namespace) -> int:
+    """``swarm inspect``: print the summary (``--json``: one JSON object; ``--digest``: the digest)."""
+    path = Path(args.file)
+    try:
+        if getattr(args, "digest", False):
+            print(digest(path))
+            return 0
+        summary = summarize(path)
+    except (ValueError, OSError) as exc:
+        raise UsageError(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None
+    print(json.dumps(summary, indent=2) if getattr(args, "json", False) else format_summary(summary))
+    return 0

@@ -1,0 +1,109 @@
+"""Reading a finished recording: messages by key with simulated and wall time, metadata, attachments.
+
+A file whose writer was killed has no summary; :func:`open_recording` refuses it with a message
+pointing at ``swarm recover``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO, Any, NamedTuple
+
+import msgspec
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+
+from bus import codec
+from recordings.writer import kind_of, message_type
+
+
+class Record(NamedTuple):
+    """One recorded message: its key, ``sim_ns`` (MCAP log time), HLC wall ns, sequence and payload."""
+
+    key: str
+    sim_ns: int
+    publish_ns: int
+    sequence: int
+    data: bytes
+
+
+class Decoded(NamedTuple):
+    """One recorded message, decoded (``message`` is ``None`` when the payload was malformed)."""
+
+    key: str
+    sim_ns: int
+    publish_ns: int
+    message: Any
+
+
+def _check(path: Path) -> Path:
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file")
+    if path.is_dir():
+        raise IsADirectoryError(f"{path}: is a directory, not an MCAP file")
+    return path
+
+
+@contextmanager
+def open_recording(path: Path) -> Iterator[SeekingReader]:
+    """A seeking MCAP reader on ``path``; ``ValueError`` naming the file if it is not a finished MCAP."""
+    path = _check(path)
+    with open(path, "rb") as stream:
+        try:
+            reader = SeekingReader(stream)
+            summary = reader.get_summary()
+        except (McapError, OSError, ValueError) as exc:
+            raise ValueError(_unreadable(path, stream, exc)) from None
+        if summary is None:
+            raise ValueError(f"{path}: MCAP file has no summary section (unfinished? try `swarm recover`)")
+        yield reader
+
+
+def _unreadable(path: Path, stream: IO[bytes], exc: Exception) -> str:
+    stream.seek(0)
+    if stream.read(8) == b"\x89MCAP0\r\n":
+        return f"{path}: MCAP file is not finished (writer killed?); run `swarm recover {path} -o FIXED.mcap`"
+    return f"{path}: not an MCAP file ({exc})"
+
+
+def records(path: Path) -> Iterator[Record]:
+    """Every message of the recording in file order."""
+    with open_recording(path) as reader:
+        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+            yield Record(channel.topic, message.log_time, message.publish_time, message.sequence, message.data)
+
+
+def decode(key: str, data: bytes) -> Any:
+    """The message on ``key``: its :mod:`bus.messages` Struct if the kind has one, else plain JSON.
+
+    Raises ``msgspec.DecodeError`` (a ``ValueError``) for a malformed payload.
+    """
+    struct = message_type(kind_of(key))
+    if struct is None:
+        return msgspec.json.decode(data)
+    return codec.decode(data, struct)
+
+
+def messages(path: Path) -> Iterator[Decoded]:
+    """Every message of the recording in file order, decoded (see :func:`decode`)."""
+    for record in records(path):
+        try:
+            message = decode(record.key, record.data)
+        except msgspec.DecodeError:
+            message = None
+        yield Decoded(record.key, record.sim_ns, record.publish_ns, message)
+
+
+def metadata(path: Path) -> dict[str, dict[str, str]]:
+    """Every metadata record by name (a later record of the same name wins)."""
+    with open_recording(path) as reader:
+        return {record.name: dict(record.metadata) for record in reader.iter_metadata()}
+
+
+def attachments(path: Path) -> dict[str, bytes]:
+    """Every attachment's bytes by name."""
+    with open_recording(path) as reader:
+        return {record.name: bytes(record.data) for record in reader.iter_attachments()}

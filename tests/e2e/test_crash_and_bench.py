@@ -1,0 +1,41 @@
+"""A crashed agent is reported and recorded while the run goes on; the swarm bench smoke-runs."""
+
+import json
+import os
+import signal
+import threading
+import time
+
+from launcher import bench_swarm, runner
+from launcher import scenario as scn
+from recordings import reader
+
+
+def test_killed_robot_is_reported_recorded_and_the_run_completes(small_scenario, tmp_path, capfd):
+    s = scn.with_overrides(scn.load(small_scenario), duration=2.0)
+    out = tmp_path / "crash.mcap"
+
+    def kill_r1_soon(pids):
+        threading.Timer(0.5, os.kill, (pids["r1"], signal.SIGKILL)).start()
+
+    result = runner.execute(s, out, realtime=True, on_started=kill_r1_soon)
+    assert result.stopped == "completed" and result.completed_ticks == scn.n_ticks(s)
+    assert result.failures == [("r1", -signal.SIGKILL)]
+    assert "r1 crashed (killed by signal 9)" in capfd.readouterr().err
+    control = [m for key, _, _, m in reader.messages(out) if "/control/" in key]
+    assert {(m.verb, m.process) for m in control} >= {("crashed", "r1"), ("exited", "r1"), ("stop", "")}
+    time.sleep(0.5)
+    for pid in result.pids.values():  # every child of the run is gone
+        assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
+
+
+def test_bench_swarm_quick_measures_what_it_reports():
+    result = bench_swarm.run(quick=True)
+    assert result["stopped"] == "completed" and result["failures"] == 0
+    assert result["ticks"] == 20 and result["rtf"] > 0
+    assert result["pss_agent_mib_mean"] > 1
+    assert result["control_published"] == result["control_recorded"] > 0
+    assert result["recorder"]["lost"] == 0
+    table = bench_swarm.format_table(result)
+    assert "real-time factor" in table and "recorder msgs/s vs bare subscriber" in table
+    json.dumps(result)  # --json prints it

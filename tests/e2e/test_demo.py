@@ -1,0 +1,41 @@
+"""`swarm demo`: the embedded scenario runs end to end with real processes and a real recording."""
+
+import re
+from pathlib import Path
+
+from launcher import scenario as scn
+from recordings import reader
+
+
+def test_demo_runs_records_and_summarizes(swarm, tmp_path):
+    out = tmp_path / "demo.mcap"
+    result = swarm.run("demo", "--duration", "2", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert f"recording: {out}" in result.stdout
+    assert re.search(r"tick 20/20", result.stderr)  # progress reached the last tick
+    demo = scn.demo()
+    agents = set(scn.agent_ids(demo))
+    hello, states, ticks = set(), {}, set()
+    for key, sim_ns, _, message in reader.messages(out):
+        kind = key.split("/")[2]
+        if kind == "hello":
+            hello.add(message.id)
+        elif kind == "state":
+            states.setdefault(message.id, []).append(message.tick)
+        elif kind == "clock":
+            ticks.add(message.tick)
+            assert sim_ns == scn.tick_time_ns(demo, message.tick)
+    assert agents | {"world", "launcher"} <= hello
+    assert ticks == set(range(21))
+    for robot in scn.agent_ids(demo, "robot"):
+        assert states[robot] == list(range(21))  # one estimate per tick, in order
+    for line in ("agents", "ticks", "real-time factor", "radio sent / delivered"):
+        assert line in result.stdout
+
+
+def test_demo_default_output_goes_to_out_folder(swarm, tmp_path):
+    result = swarm.run("demo", "--duration", "0.5", "--seed", "5", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    expected = Path(tmp_path) / "out" / "demo-seed5.mcap"
+    assert expected.is_file()
+    assert "recording: out/demo-seed5.mcap" in result.stdout

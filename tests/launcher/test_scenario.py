@@ -1,0 +1,332 @@
+"""Scenario files: shipped examples load, bad ones are refused naming file and key, paths."""
+
+import math
+import textwrap
+from pathlib import Path
+
+import msgspec
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from launcher import scenario as sc
+from launcher.errors import UsageError
+
+SCENARIOS = Path(sc.__file__).parent / "scenarios"
+
+BASE = """\
+name = "base"
+seed = 3
+dt = 0.1
+duration = 2.0
+mission = [[0, 0], [1, 0], [1, 1], [0, 1]]
+
+[[beacons]]
+id = "b1"
+position = [0.65, 0.76]
+variance = 0.0001
+
+[[beacons]]
+id = "b2"
+position = [0.65, 0.24]
+
+[[beacons]]
+id = "b3"
+position = [0.2, 0.5]
+
+[[robots]]
+id = "r1"
+pose = [0.0, 0.0, 0.0]
+[robots.path]
+kind = "thesis"
+
+[[robots]]
+id = "r2"
+pose = [0.5, 0.5, 0.0]
+[robots.path]
+kind = "waypoints"
+points = [[0.9, 0.9]]
+
+[sensors]
+fov = 3.0
+
+[radio]
+range = 0.8
+latency = 1
+[radio.loss]
+model = "bernoulli"
+p = 0.1
+
+[[radio.partitions]]
+start = 0.5
+end = 1.0
+groups = [["r1"], ["r2", "b1"]]
+"""
+
+
+def edit(old: str, new: str, text: str = BASE) -> str:
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+def write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_base_is_valid_and_defaults_fill_the_rest(tmp_path):
+    s = sc.load(write(tmp_path, BASE))
+    assert s.robots[0].path == sc.ThesisPath()
+    assert s.robots[1].speed_noise == 0.01 and s.sensors.bearing_var == 0.001
+    assert s.sensors.range == math.inf and s.radio.duplicate == 0.0
+    assert s.localization == sc.Localization(trigger=0.02, method="best")
+
+
+BAD = [
+    ("unknown top-level key", edit('seed = 3', 'seed = 3\ncolour = "blue"'), "colour", "unknown key"),
+    ("unknown nested key", edit("p = 0.1", "p = 0.1\nq = 2"), "radio.loss.q", "unknown key"),
+    ("unknown key in array table", edit('id = "b2"', 'id = "b2"\nheight = 1.0'), "beacons[1].height", "unknown key"),
+    ("missing name", edit('name = "base"\n', ""), "name", "required"),
+    ("missing loss p", edit("p = 0.1\n", ""), "radio.loss.p", "required"),
+    ("wrong type", edit("dt = 0.1", 'dt = "fast"'), "dt", "Expected `float`, got `str`"),
+    ("bool seed", edit("seed = 3", "seed = true"), "seed", "got `bool`"),
+    ("short pose", edit("pose = [0.0, 0.0, 0.0]", "pose = [0.0, 0.0]"), "robots[0].pose", "length 3"),
+    ("probability > 1", edit("p = 0.1", "p = 1.5"), "radio.loss.p", "<= 1.0"),
+    ("negative duplicate", edit("latency = 1", "latency = 1\nduplicate = -0.1"), "radio.duplicate", ">= 0.0"),
+    ("negative variance", edit("variance = 0.0001", "variance = -1.0"), "beacons[0].variance", ">= 0.0"),
+    ("zero dt", edit("dt = 0.1", "dt = 0"), "dt", "> 0.0"),
+    ("negative duration", edit("duration = 2.0", "duration = -3"), "duration", "> 0.0"),
+    ("duration under a tick", edit("duration = 2.0", "duration = 0.05"), "duration", "shorter than one tick"),
+    ("negative latency", edit("latency = 1", "latency = -1"), "radio.latency", ">= 0"),
+    ("fov too wide", edit("fov = 3.0", "fov = 7.0"), "sensors.fov", "<= 6.28"),
+    ("fov zero", edit("fov = 3.0", "fov = 0.0"), "sensors.fov", "> 0.0"),
+    ("nan", edit("position = [0.2, 0.5]", "position = [nan, 0.5]"), "beacons[2].position[0]", "finite"),
+    ("infinite position", edit("position = [0.2, 0.5]", "position = [0.2, inf]"), "beacons[2].position[1]", "finite"),
+    ("unknown loss model", edit('model = "bernoulli"', 'model = "bursty"'), "radio.loss.model", "gilbert_elliott"),
+    ("unknown path kind", edit('kind = "thesis"', 'kind = "spiral"'), "robots[0].path.kind", "waypoints"),
+    ("bad method", edit("[radio]", '[localization]\nmethod = "mean"\n\n[radio]'), "localization.method", "mean"),
+    ("duplicate id", edit('id = "r2"', 'id = "b1"'), "robots[1].id", "duplicate agent id 'b1'"),
+    ("invalid id", edit('id = "r1"', 'id = "r/1"'), "robots[0].id", "valid key chunk"),
+    ("reserved id", edit('id = "r1"', 'id = "world"'), "robots[0].id", "reserved"),
+    ("invalid name", edit('name = "base"', 'name = "my run"'), "name", "valid key chunk"),
+    ("beacon outside", edit("position = [0.65, 0.24]", "position = [1.65, 0.24]"), "beacons[1].position", "outside"),
+    ("robot outside", edit("pose = [0.5, 0.5, 0.0]", "pose = [0.5, -0.1, 0.0]"), "robots[1].pose", "outside"),
+    ("waypoint outside", edit("points = [[0.9, 0.9]]", "points = [[0.9, 0.9], [2, 2]]"), "robots[1].path.points[1]", "outside"),
+    ("no waypoints", edit("points = [[0.9, 0.9]]", "points = []"), "robots[1].path.points", "at least one"),
+    ("two vertices", edit("mission = [[0, 0], [1, 0], [1, 1], [0, 1]]", "mission = [[0, 0], [1, 1]]"), "mission", "at least 3"),
+    ("bow tie", edit("mission = [[0, 0], [1, 0], [1, 1], [0, 1]]", "mission = [[0, 0], [1, 1], [1, 0], [0, 1.5]]"), "mission", "not simple"),
+    ("collinear", edit("mission = [[0, 0], [1, 0], [1, 1], [0, 1]]", "mission = [[0, 0], [1, 1], [2, 2]]"), "mission", "zero area"),
+    ("too few beacons", edit('[[beacons]]\nid = "b3"\nposition = [0.2, 0.5]\n', ""), "beacons", "at least 3 beacons"),
+    ("partition end before start", edit("end = 1.0", "end = 0.5"), "radio.partitions[0].end", "after start"),
+    ("partition unknown id", edit('groups = [["r1"], ["r2", "b1"]]', 'groups = [["r9"], ["r2"]]'), "radio.partitions[0].groups[0][0]", "unknown agent id 'r9'"),
+    ("partition id twice", edit('groups = [["r1"], ["r2", "b1"]]', 'groups = [["r1"], ["r2", "r1"]]'), "radio.partitions[0].groups[1][1]", "already in"),
+    ("partition empty group", edit('groups = [["r1"], ["r2", "b1"]]', 'groups = [["r1"], []]'), "radio.partitions[0].groups[1]", "empty"),
+]
+
+
+@pytest.mark.parametrize("text, key, reason", [case[1:] for case in BAD], ids=[case[0] for case in BAD])
+def test_bad_scenario_names_file_key_and_reason(tmp_path, text, key, reason):
+    path = write(tmp_path, text, "bad_scenario.toml")
+    with pytest.raises(UsageError) as caught:
+        sc.load(path)
+    message = str(caught.value)
+    assert message.startswith(f"{path}: {key}: "), message
+    assert reason in message
+
+
+def test_no_agents_is_refused(tmp_path):
+    path = write(tmp_path, 'name = "empty"\n')
+    with pytest.raises(UsageError, match=r"case\.toml: robots: scenario has no agents"):
+        sc.load(path)
+
+
+def test_beacons_only_need_no_robot(tmp_path):
+    s = sc.load(write(tmp_path, 'name = "b"\n[[beacons]]\nid = "x"\nposition = [0.5, 0.5]\n'))
+    assert sc.agent_ids(s) == ["x"] and sc.agent_ids(s, "robot") == []
+
+
+def test_robot_without_localization_needs_no_beacons(tmp_path):
+    s = sc.load(write(tmp_path, 'name = "r"\n[[robots]]\nid = "x"\npose = [0.5, 0.5, 0]\nlocalize = false\n'))
+    assert sc.agent_ids(s, "robot") == ["x"]
+
+
+def test_unreadable_inputs_name_the_file(tmp_path):
+    for path, reason in [
+        (tmp_path / "missing.toml", "no such scenario file"),
+        (tmp_path, "is a directory"),
+        (write(tmp_path, "name = \n", "syntax.toml"), "invalid TOML"),
+        (write(tmp_path, "[radio\n", "syntax2.toml"), "invalid TOML"),
+    ]:
+        with pytest.raises(UsageError) as caught:
+            sc.load(path)
+        assert str(caught.value).startswith(f"{path}: ") and reason in str(caught.value)
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b'name = "\xff"\n')
+    with pytest.raises(UsageError, match="binary.toml: not UTF-8"):
+        sc.load(binary)
+
+
+# --------------------------------------------------------------------------- shipped examples
+
+
+def test_every_shipped_example_loads_and_round_trips():
+    names = sc.examples()
+    assert {"demo", "lossy", "thesis_trajectory"} <= set(names)
+    assert names == sorted(p.stem for p in SCENARIOS.glob("*.toml"))
+    for name in names:
+        s = sc.load(SCENARIOS / f"{name}.toml")
+        assert s == sc.example(name) and s.name == name
+        assert sc.loads(sc.to_toml_bytes(s)) == s
+    with pytest.raises(UsageError, match="no shipped scenario 'nope'"):
+        sc.example("nope")
+
+
+def test_demo_is_the_shipped_demo_toml_and_fits_its_brief():
+    s = sc.demo()
+    assert s == sc.load(SCENARIOS / "demo.toml")
+    assert s.mission == ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
+    # Table 1: centre (0.5, 0.5), radius 0.3, angles pi/3, -pi/3, pi; plus at least one more.
+    table1 = [(0.5 + 0.3 * math.cos(a), 0.5 + 0.3 * math.sin(a)) for a in (math.pi / 3, -math.pi / 3, math.pi)]
+    positions = [b.position for b in s.beacons]
+    for expected in table1:
+        assert min(math.dist(expected, p) for p in positions) < 1e-12
+    assert len(s.beacons) >= 4
+    kinds = {type(r.path) for r in s.robots}
+    assert len(s.robots) >= 2 and kinds == {sc.ThesisPath, sc.WaypointPath}
+    thesis = next(r for r in s.robots if isinstance(r.path, sc.ThesisPath))
+    assert thesis.pose == (0.0, 0.0, 0.0)
+    assert s.dt == 0.1 and 10 <= s.duration <= 20 and sc.n_ticks(s) == round(s.duration / s.dt)
+    loss = s.radio.loss
+    if isinstance(loss, sc.Bernoulli):
+        mean_loss = loss.p
+    else:
+        assert isinstance(loss, sc.GilbertElliott)
+        bad = loss.p_gb / (loss.p_gb + loss.p_bg)
+        mean_loss = bad * loss.loss_bad + (1 - bad) * loss.loss_good
+    assert 0 < mean_loss <= 0.2  # lossy, but modestly
+
+
+# --------------------------------------------------------------------------- derived facts
+
+
+def test_canonical_bytes_do_not_depend_on_formatting(tmp_path):
+    explicit = sc.loads(sc.to_toml_bytes(sc.loads(BASE)))
+    shuffled = edit("seed = 3\ndt = 0.1\n", "dt = 1e-1\nseed = 3\n")
+    shuffled = edit("[[beacons]]", '[localization]\nmethod = "best"\n\n[[beacons]]', shuffled)
+    assert sc.to_toml_bytes(sc.loads(shuffled)) == sc.to_toml_bytes(explicit)
+    assert sc.to_toml_bytes(sc.loads(edit("seed = 3", "seed = 4"))) != sc.to_toml_bytes(explicit)
+    assert b"range = inf" in sc.to_toml_bytes(explicit)  # sensors.range default
+
+
+def test_overrides_n_ticks_and_ids():
+    s = sc.loads(BASE)
+    assert sc.n_ticks(s) == 20 and sc.tick_time_ns(s, 3) == 300_000_000
+    t = sc.with_overrides(s, seed=99, duration=0.25)
+    assert (t.seed, t.duration, sc.n_ticks(t)) == (99, 0.25, 3)
+    assert sc.with_overrides(s) == s
+    for bad in ({"duration": 0.0}, {"duration": math.nan}, {"seed": -1}, {"duration": 0.01}):
+        with pytest.raises(UsageError):
+            sc.with_overrides(s, **bad)
+    assert sc.agent_ids(s) == ["b1", "b2", "b3", "r1", "r2"]
+    assert sc.agent_ids(s, "beacon") == ["b1", "b2", "b3"] and sc.agent_ids(s, "robot") == ["r1", "r2"]
+    meta = sc.describe(s)
+    assert meta["scenario"] == "base" and meta["seed"] == "3" and meta["loss_model"] == "bernoulli"
+    assert all(isinstance(v, str) for v in meta.values())
+
+
+def test_structs_are_frozen():
+    s = sc.demo()
+    with pytest.raises(AttributeError):
+        s.seed = 1
+    assert hash(s) == hash(sc.demo())
+    assert msgspec.convert(msgspec.to_builtins(s), sc.Scenario) == s
+
+
+def test_mission_contains_is_boundary_inclusive_and_handles_concave_polygons():
+    s = sc.Scenario(name="concave", mission=((0, 0), (1, 0), (1, 1), (0.5, 0.3), (0, 1)))
+    points = np.array([[0.0, 0.0], [0.5, 0.0], [0.5, 0.2], [0.5, 0.5], [0.97, 0.9], [1.0001, 0.5], [0.03, 0.9], [0.1, 0.9]])
+    assert sc.mission_contains(s, points).tolist() == [True, True, True, False, True, False, True, False]
+
+
+# --------------------------------------------------------------------------- path commands
+
+
+def unicycle(pose, v, omega, dt):
+    x, y, theta = pose
+    if abs(omega) < 1e-12:
+        return (x + v * dt * math.cos(theta), y + v * dt * math.sin(theta), theta)
+    return (
+        x + v / omega * (math.sin(theta + omega * dt) - math.sin(theta)),
+        y - v / omega * (math.cos(theta + omega * dt) - math.cos(theta)),
+        theta + omega * dt,
+    )
+
+
+@pytest.mark.parametrize("dt", [0.1, 0.05])
+def test_thesis_path_is_the_typical_trajectory_at_any_tick_length(dt):
+    robot = sc.loads(BASE).robots[0]
+    steps = round(3.0 / dt)
+    commands = [sc.path_command(robot, k, dt, (0.0, 0.0, 0.0)) for k in range(steps + 5)]
+    straight = round(1.0 / dt)
+    assert all(c[:2] == (0.8, 0.0) for c in commands[:straight])
+    assert all(c[:2] == (1.0, 2.5) for c in commands[straight:])  # after = "turn" keeps turning
+    pose = (0.0, 0.0, 0.0)
+    for c in commands[:steps]:
+        pose = unicycle(pose, c.v, c.omega, dt)
+    # 0.8 m straight, then 2 s on a circle of radius 1 / 2.5 = 0.4 m centred at (0.8, 0.4).
+    angle = 2.0 * 2.5
+    expected = (0.8 + 0.4 * math.sin(angle), 0.4 - 0.4 * math.cos(angle), angle)
+    assert np.allclose(pose, expected, atol=1e-9)
+    stop = sc.Robot(id="x", pose=(0, 0, 0), path=sc.ThesisPath(after="stop"))
+    assert sc.path_command(stop, round(3.0 / dt), dt, pose)[:2] == (0.0, 0.0)
+    assert sc.path_command(stop, round(3.0 / dt) - 1, dt, pose)[:2] == (1.0, 2.5)
+
+
+@pytest.mark.parametrize("loop", [False, True])
+def test_waypoint_path_visits_every_waypoint_in_order(loop):
+    points = ((0.8, 0.2), (0.8, 0.8), (0.2, 0.8))
+    robot = sc.Robot(id="x", pose=(0.2, 0.2, math.pi), path=sc.WaypointPath(points=points, speed=0.5, loop=loop))
+    pose, target, dt, visited = robot.pose, 0, 0.1, []
+    for k in range(400):
+        command = sc.path_command(robot, k, dt, pose, target)
+        if command.target != target:
+            visited.append(target)
+        target = command.target
+        assert 0.0 <= command.v <= 0.5 and abs(command.omega) <= 2.5
+        pose = unicycle(pose, command.v, command.omega, dt)
+    if loop:
+        assert visited[:6] == [0, 1, 2, 0, 1, 2]
+    else:
+        assert visited == [0, 1, 2] and target == 3
+        assert sc.path_command(robot, 400, dt, pose, target)[:2] == (0.0, 0.0)
+        assert math.dist(pose[:2], points[-1]) <= robot.path.tolerance
+
+
+def test_the_module_docstring_example_is_a_valid_scenario():
+    block = sc.__doc__.split("looks like::")[1].split("Public API")[0]
+    s = sc.loads(textwrap.dedent(block), "docstring")
+    assert isinstance(s.radio.loss, sc.GilbertElliott) and len(s.radio.partitions) == 1
+    assert sc.n_ticks(s) == 150 and sc.agent_ids(s, "robot") == ["r1", "r2"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    positions=st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=3, max_size=6),
+    variance=st.floats(0, 10),
+    p=st.floats(0, 1),
+    seed=st.integers(0, 2**63 - 1),
+    dt=st.floats(1e-3, 1.0),
+)
+def test_canonical_bytes_round_trip_exactly(positions, variance, p, seed, dt):
+    s = sc.Scenario(
+        name="prop",
+        seed=seed,
+        dt=dt,
+        duration=dt * 7,
+        beacons=tuple(sc.Beacon(id=f"b{i}", position=xy, variance=variance) for i, xy in enumerate(positions)),
+        radio=sc.Radio(loss=sc.Bernoulli(p=p)),
+    )
+    again = sc.loads(sc.to_toml_bytes(s))
+    assert again == s and sc.to_toml_bytes(again) == sc.to_toml_bytes(s)
