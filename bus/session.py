@@ -10,7 +10,9 @@ from __future__ import annotations
 import contextlib
 import json
 import queue
+import signal
 import socket
+import threading
 from collections.abc import Callable, Iterator
 
 import msgspec
@@ -43,6 +45,15 @@ def config(*, mode: str, listen: str | None = None, connect: str | None = None) 
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+    # Shared memory off: with it on (the default), a router accepts only ~351 clients. Each
+    # client's session takes a counter from the router's fixed SHM metadata pool; once it is
+    # empty the router drops every further handshake ("No available SHM counters", logged at
+    # DEBUG only) and the client times out on connect. Measured here: 351 sessions, from one or
+    # from several processes, then none; with SHM off 1040 from 4 processes (router RSS 66 MB).
+    # Either side turning it off suffices, so clients also get past an external SHM router.
+    # Our payloads are small JSON, below the 3 KiB SHM threshold, so nothing is lost; and no
+    # killed process leaves /dev/shm/*.zenoh files behind.
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     if listen is not None:
         conf.insert_json5("listen/endpoints", json.dumps([listen]))
     else:
@@ -59,12 +70,31 @@ def config(*, mode: str, listen: str | None = None, connect: str | None = None) 
 
 
 @contextlib.contextmanager
-def router(port: int | None = None) -> Iterator[str]:
-    """Run a Zenoh router on 127.0.0.1 for the duration of the block; yields its endpoint."""
+def router(port: int | None = None, connect: str | None = None) -> Iterator[str]:
+    """Run a Zenoh router on 127.0.0.1 for the duration of the block; yields its endpoint.
+
+    ``connect``: another router's endpoint to link to (Zenoh then routes between the two).
+    """
     where = endpoint(port if port is not None else free_port())
-    session = zenoh.open(config(mode="router", listen=where))
+    session = zenoh.open(config(mode="router", listen=where, connect=connect))
     try:
         yield where
+    finally:
+        session.close()
+
+
+def serve_router(listen: str, connect: str, run: str, name: str) -> None:
+    """Body of a router process: listen on ``listen``, link to the router at ``connect``, declare
+    ``swarm/<run>/alive/<name>`` once linked (the launcher waits for it), run until SIGTERM."""
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    session = zenoh.open(config(mode="router", listen=listen, connect=connect))
+    try:
+        token = session.liveliness().declare_token(keys.key(run, keys.ALIVE, name))
+        while not stop.wait(0.5):
+            pass
+        with contextlib.suppress(Exception):
+            token.undeclare()
     finally:
         session.close()
 

@@ -84,7 +84,8 @@ def run(quick: bool = False, agents: int = 100) -> dict[str, Any]:
 
     if quick:
         agents = min(agents, 12)
-    duration = 2.0 if quick else 10.0
+    # Long enough that the start (every robot asking its first beacons) does not dominate.
+    duration = 2.0 if quick else 30.0
     s = swarm_scenario(agents, duration)
     result: dict[str, Any] = {"agents": len(s.beacons) + len(s.robots), "beacons": len(s.beacons), "robots": len(s.robots), "dt": s.dt, "sim_seconds": duration}
 

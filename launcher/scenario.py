@@ -57,7 +57,7 @@ defaults of the Structs below). Nothing else parses scenario TOML. A scenario fi
 
     [localization]
     trigger = 0.02                # m: update when sqrt(P_xx + P_yy) exceeds it
-    method = "best"               # "best" | "fused"
+    method = "best"               # "best" | "fused" | "lsq" (agents.localization.fusion)
 
 Public API:
 
@@ -179,8 +179,8 @@ class Robot(_Schema):
     pose: tuple[float, float, float]
     wheel_radius: Positive = 0.05
     axle: Positive = 0.2
-    speed_noise: Variance = 0.01
-    turn_noise: Variance = 0.0
+    speed_noise: Variance = thesis.ODOMETRY_SPEED_VAR
+    turn_noise: Variance = thesis.ODOMETRY_TURN_VAR
     motion_speed_noise: Variance = 0.0
     motion_turn_noise: Variance = 0.0
     localize: bool = True
@@ -193,7 +193,7 @@ class Robot(_Schema):
 class Sensors(_Schema):
     """Bearing sensors of the robots: noise variance (rad^2), range (m), field of view (rad)."""
 
-    bearing_var: Variance = 0.001
+    bearing_var: Variance = thesis.BEARING_VAR
     range: Positive = math.inf
     fov: Annotated[float, msgspec.Meta(gt=0.0, le=TAU)] = TAU
 
@@ -249,8 +249,8 @@ class Radio(_Schema):
 class Localization(_Schema):
     """EKF update trigger (m, on the filter's own covariance) and the >3-beacon method."""
 
-    trigger: Positive = 0.02
-    method: Literal["best", "fused"] = "best"
+    trigger: Positive = thesis.TRIGGER_THRESHOLD
+    method: Literal["best", "fused", "lsq"] = "best"
 
 
 class Scenario(_Schema):

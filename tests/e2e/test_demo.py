@@ -39,3 +39,13 @@ def test_demo_default_output_goes_to_out_folder(swarm, tmp_path):
     expected = Path(tmp_path) / "out" / "demo-seed5.mcap"
     assert expected.is_file()
     assert "recording: out/demo-seed5.mcap" in result.stdout
+
+
+def test_demo_over_an_existing_router(swarm, tmp_path):
+    from bus import session
+
+    out = tmp_path / "connected.mcap"
+    with session.router() as endpoint:
+        result = swarm.run("demo", "--duration", "0.5", "--connect", endpoint, "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert any(r.key.endswith("/clock") for r in reader.records(out))
