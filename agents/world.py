@@ -31,6 +31,11 @@ from launcher import scenario as scn
 STALL_S = 60.0
 #: Wall seconds the world waits for every agent's ``Hello`` before it starts without the missing ones.
 HELLO_S = 120.0
+#: Wall seconds a vanished liveliness token waits for that agent's ``Done`` before the agent is
+#: called crashed. An agent that finishes the last tick publishes ``Done`` and exits; its token's
+#: end reaches the world on another path than the ``Done`` sample and can overtake it (seen under
+#: CPU load), so a vanished token alone is not yet a crash.
+VANISH_GRACE_S = 5.0
 
 
 class World:
@@ -207,6 +212,7 @@ def _serve(bus, s: scn.Scenario, realtime: bool, stall_s: float, stop: threading
     wake: dict[str, int] = {}  # passive agent -> tick a delayed message falls due for it
     pending: dict[str, list[tuple[str, int]]] = {}  # receiver -> transmissions it decides next tick
     started = time.monotonic()
+    vanished_since: dict[str, float] = {}  # agent -> wall time its token was first seen gone
     sim_ns = 0
     try:
         while not stop.is_set():
@@ -244,13 +250,15 @@ def _serve(bus, s: scn.Scenario, realtime: bool, stall_s: float, stop: threading
                 with gone_lock:
                     vanished = [a for a in live if a in gone]
                 if vanished:
-                    # A finished agent's Done precedes its token's end on the wire: take what has
-                    # arrived before calling anyone crashed.
                     pump(0.0)
-                dead = [a for a in vanished if a not in done]
+                now = time.monotonic()
+                for agent in vanished:
+                    vanished_since.setdefault(agent, now)
+                dead = [a for a in vanished if a not in done and now - vanished_since[a] > VANISH_GRACE_S]
                 for agent in dead:
                     live.remove(agent)
                     gone.discard(agent)
+                    vanished_since.pop(agent, None)
                     bus.publish(keys.CONTROL, "crashed", Control(sim_ns=sim_ns, verb="crashed", process=agent, detail=f"liveliness lost at tick {tick}"))
                 if all(a in done for a in expected if a in live):
                     break

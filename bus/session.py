@@ -51,8 +51,9 @@ def config(*, mode: str, listen: str | None = None, connect: str | None = None) 
     # DEBUG only) and the client times out on connect. Measured here: 351 sessions, from one or
     # from several processes, then none; with SHM off 1040 from 4 processes (router RSS 66 MB).
     # Either side turning it off suffices, so clients also get past an external SHM router.
-    # Our payloads are small JSON, below the 3 KiB SHM threshold, so nothing is lost; and no
-    # killed process leaves /dev/shm/*.zenoh files behind.
+    # Without it, payloads over 3 KiB go through the loopback TCP link like the rest (300-agent
+    # bench: RTF 0.95 against ~1.05 before, within the noise of other load), and no killed
+    # process leaves /dev/shm/*.zenoh files behind.
     conf.insert_json5("transport/shared_memory/enabled", "false")
     if listen is not None:
         conf.insert_json5("listen/endpoints", json.dumps([listen]))
@@ -83,14 +84,14 @@ def router(port: int | None = None, connect: str | None = None) -> Iterator[str]
         session.close()
 
 
-def serve_router(listen: str, connect: str, run: str, name: str) -> None:
+def serve_router(listen: str, connect: str, run: str, process: str) -> None:
     """Body of a router process: listen on ``listen``, link to the router at ``connect``, declare
-    ``swarm/<run>/alive/<name>`` once linked (the launcher waits for it), run until SIGTERM."""
+    ``swarm/<run>/alive/<process>`` once linked (the launcher waits for it), run until SIGTERM."""
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     session = zenoh.open(config(mode="router", listen=listen, connect=connect))
     try:
-        token = session.liveliness().declare_token(keys.key(run, keys.ALIVE, name))
+        token = session.liveliness().declare_token(keys.key(run, keys.ALIVE, process))
         while not stop.wait(0.5):
             pass
         with contextlib.suppress(Exception):

@@ -69,17 +69,22 @@ def pss_kib(pid: int) -> int | None:
     return None
 
 
-def _sample_memory(result: dict[str, Any], pids: dict[str, int]) -> None:
+def _sample_memory(result: dict[str, Any], pids: dict[str, int], agent_ids: set[str]) -> None:
     samples = {name: pss_kib(pid) for name, pid in pids.items()}
-    agents = [v for name, v in samples.items() if v is not None and name not in ("world", "recorder")]
+    agents = [v for name, v in samples.items() if v is not None and name in agent_ids]
+    routers = [v for name, v in samples.items() if v is not None and name.startswith("router")]
+    if routers:  # the launcher's own router lives in the launcher process, not counted here
+        result["pss_router_mib_mean"] = float(np.mean(routers)) / 1024
     if agents:
         result["pss_agent_mib_mean"] = float(np.mean(agents)) / 1024
         result["pss_agent_mib_max"] = float(np.max(agents)) / 1024
         result["pss_total_mib"] = float(sum(v for v in samples.values() if v is not None)) / 1024
 
 
-def run(quick: bool = False, agents: int = 100) -> dict[str, Any]:
-    """Run the swarm benchmark; ``quick``: 12 agents, 2 simulated seconds, short recorder check."""
+def run(quick: bool = False, agents: int = 100, routers: int | None = None) -> dict[str, Any]:
+    """Run the swarm benchmark; ``quick``: 12 agents, 2 simulated seconds, short recorder check.
+
+    ``routers``: Zenoh routers for the run (``runner.execute``'s default when None)."""
     from launcher import runner
 
     if quick:
@@ -92,8 +97,10 @@ def run(quick: bool = False, agents: int = 100) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.mcap"
         # Memory is sampled once every agent is up (sessions open, subscriptions declared).
-        outcome = runner.execute(s, out, on_started=lambda pids: _sample_memory(result, pids))
+        agent_ids = set(scn.agent_ids(s, "beacon") + scn.agent_ids(s, "robot"))
+        outcome = runner.execute(s, out, routers=routers, on_started=lambda pids: _sample_memory(result, pids, agent_ids))
         result.update(
+            routers=outcome.routers,
             startup=outcome.startup,
             alive_s=outcome.alive_s,
             wall_s=outcome.wall_s,
@@ -134,7 +141,8 @@ def format_table(result: dict[str, Any]) -> str:
     rows = [
         ("agents (beacons + robots)", f"{result['agents']} ({result['beacons']} + {result['robots']})"),
         ("time until all alive (s)", fmt(result.get("alive_s")) + ("   target <= 5 s at 100" if result["agents"] >= 100 else "")),
-        ("  of which recorder / world / agents", " / ".join(fmt(result.get("startup", {}).get(k)) for k in ("recorder", "world", "agents"))),
+        ("  of which routers / recorder / world / agents", " / ".join(fmt(result.get("startup", {}).get(k)) for k in ("routers", "recorder", "world", "agents"))),
+        ("routers", fmt(result.get("routers"), "") + (f" (extra ones {result['pss_router_mib_mean']:.0f} MiB PSS each)" if "pss_router_mib_mean" in result else "")),
         ("PSS per agent, mean / max (MiB)", f"{fmt(result.get('pss_agent_mib_mean'), '.1f')} / {fmt(result.get('pss_agent_mib_max'), '.1f')}"),
         ("PSS total (MiB)", fmt(result.get("pss_total_mib"), ".0f")),
         ("ticks / s (dt = 0.1 s)", fmt(result.get("ticks_per_s"), ".1f")),

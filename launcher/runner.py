@@ -1,7 +1,8 @@
 """Launch one run: router, recorder, world and one process per agent; supervise; stop in order.
 
 Order of a run (design notes, "Processes"): a Zenoh router on a free loopback port (or
-``--connect``); the recorder, waited for until its ``alive/recorder`` token is up; the world,
+``--connect``), optionally more router processes linked to it with the agents spread over
+them (``execute(routers=n)``); the recorder, waited for until its ``alive/recorder`` token is up; the world,
 waited for likewise; the agents, started in batches whose tokens are waited for (a burst of
 hundreds of connections overflows the router's accept queue); then the world runs the lockstep
 clock while the launcher prints progress and watches for crashed children. At the end, or on
@@ -36,6 +37,13 @@ BATCH = 48
 START_TIMEOUT_S = 60.0
 #: Wall seconds the recorder gets to finish the file after ``control/stop``.
 RECORDER_FINISH_S = 60.0
+#: Routers the launcher runs by default: one. With shared memory off (``bus.session.config``)
+#: one router took 1040 clients. At 1000 agents on 2 cores, four routers (~250 agents each)
+#: were not clearly faster (RTF 0.13-0.23 over three runs, against 0.13-0.23 through one; noisy
+#: under other load), and one of those three runs left 16 of 416541 control messages unrecorded
+#: (not seen again). The world process (~67 % of a core), not the router (launcher ~35 %),
+#: limits here. So extra routers, the way to span hosts, are opt-in (``execute(routers=n)``).
+DEFAULT_ROUTERS = 1
 
 
 class RunResult(msgspec.Struct):
@@ -53,8 +61,10 @@ class RunResult(msgspec.Struct):
     stopped: str  # "completed", "signal", "world failed"
     failures: list[tuple[str, int]]
     pids: dict[str, int]
-    #: Wall seconds of each start-up phase: recorder, world, agents (their sum is ``alive_s``).
+    #: Wall seconds of each start-up phase: routers, recorder, world, agents (their sum is ``alive_s``).
     startup: dict[str, float] = {}
+    #: Routers of the run (1 with ``--connect``: the external one).
+    routers: int = 1
 
 
 def run_id(s: scn.Scenario) -> str:
@@ -124,8 +134,14 @@ def execute(
     progress: Callable[[int, int], None] | None = None,
     stall_s: float | None = None,
     on_started: Callable[[dict[str, int]], None] | None = None,
+    routers: int | None = None,
 ) -> RunResult:
-    """Run scenario ``s`` to completion (or until SIGINT/SIGTERM), recording to ``out``."""
+    """Run scenario ``s`` to completion (or until SIGINT/SIGTERM), recording to ``out``.
+
+    ``routers``: how many routers the launcher runs (default :data:`DEFAULT_ROUTERS`); ignored with
+    ``connect`` (an external router serves everyone). Which router a process uses is only its
+    ``connect`` endpoint: it never enters a computation.
+    """
     from bus import messages, session
     from launcher.supervisor import Supervisor, context
 
@@ -149,7 +165,10 @@ def execute(
     alive_s = float("nan")
     run_t0 = t0
     wall_s = float("nan")
-    phases: dict[str, float] = {"recorder": 0.0}
+    phases: dict[str, float] = {"routers": 0.0, "recorder": 0.0}
+    n_routers = 1 if connect is not None else (routers if routers is not None else DEFAULT_ROUTERS)
+    if n_routers < 1:
+        raise ValueError(f"routers: {n_routers} is not a positive count")
 
     with _Signals() as signals, _router(connect) as endpoint, session.client(endpoint) as zs:
         bus = session.Bus(zs, run, "launcher")
@@ -178,6 +197,16 @@ def execute(
                 return [n for n in names if n not in alive]
 
         try:
+            # More routers, each linked to the launcher's; agent i connects to endpoints[i % n].
+            endpoints = [endpoint]
+            extra = [f"router{k}" for k in range(1, n_routers)]
+            for name in extra:
+                where = session.endpoint(session.free_port())
+                supervisor.start(name, "bus.session.serve_router", listen=where, connect=endpoint, run=run, process=name)
+                endpoints.append(where)
+            if await_alive(extra):
+                raise RuntimeError(f"routers did not come up: {', '.join(await_alive(extra, 0.0))}")
+            phases["routers"] = time.monotonic() - t0
             if recorder is not None:
                 supervisor.start(
                     "recorder",
@@ -196,13 +225,14 @@ def execute(
             world_kwargs: dict[str, Any] = dict(connect=endpoint, run=run, s=s, realtime=realtime)
             if stall_s is not None:
                 world_kwargs["stall_s"] = stall_s
-            phases["recorder"] = time.monotonic() - t0
+            phases["recorder"] = time.monotonic() - t0 - phases["routers"]
             supervisor.start("world", "agents.world.main", **world_kwargs)
             if await_alive(["world"]):
                 raise RuntimeError("the world process did not come up")
-            phases["world"] = time.monotonic() - t0 - phases["recorder"]
+            phases["world"] = time.monotonic() - t0 - phases["routers"] - phases["recorder"]
             # A sliding window of connecting agents: at most BATCH started but not yet alive.
             pending = list(agents)
+            router_of = {agent: endpoints[i % len(endpoints)] for i, agent in enumerate(agents)}
             started: list[str] = []
             deadline = time.monotonic() + START_TIMEOUT_S + len(agents) * 0.05
             while time.monotonic() < deadline and not signals.flag.is_set():
@@ -214,7 +244,7 @@ def execute(
                     agent = pending.pop(0)
                     target = "agents.beacon.main" if agent in beacon_set else "agents.robot.main"
                     field = "beacon_id" if agent in beacon_set else "robot_id"
-                    supervisor.start(agent, target, connect=endpoint, run=run, s=s, **{field: agent})
+                    supervisor.start(agent, target, connect=router_of[agent], run=run, s=s, **{field: agent})
                     started.append(agent)
                 time.sleep(0.005)
             with lock:
@@ -222,7 +252,7 @@ def execute(
             if missing:
                 print(f"swarm: warning: {len(missing)} agents did not come up: {', '.join(missing[:5])}", file=sys.stderr)
             alive_s = time.monotonic() - t0
-            phases["agents"] = alive_s - phases["world"] - phases["recorder"]
+            phases["agents"] = alive_s - phases["world"] - phases["recorder"] - phases["routers"]
             run_t0 = time.monotonic()
             if on_started is not None:
                 on_started({name: p.pid or 0 for name, p in supervisor.processes.items()})
@@ -289,6 +319,7 @@ def execute(
         failures=sorted(supervisor.reported.items()),
         pids={name: p.pid or 0 for name, p in supervisor.processes.items()},
         startup=phases,
+        routers=n_routers,
     )
 
 

@@ -25,7 +25,12 @@ def variance_map_figure(path: Path, beacons: np.ndarray, beacon_var, bearing_var
     xs = np.arange(0.0, 1.0 + step / 2, step)
     vm = variance_map(beacons, xs, xs, beacon_var, bearing_var)
     fig, ax = plt.subplots(figsize=(5, 4.3))
-    image = ax.imshow(np.minimum(vm.mean, params.MAP_SATURATION), origin="lower", extent=(0, 1, 0, 1), cmap="viridis")
+    from matplotlib.colors import LogNorm
+
+    shown = np.minimum(vm.mean, params.MAP_SATURATION)
+    # Log scale: the variance spans many decades between the triangle's inside and the circle.
+    floor = max(float(np.nanmin(shown)), params.MAP_SATURATION * 1e-6)
+    image = ax.imshow(shown, origin="lower", extent=(0, 1, 0, 1), cmap="viridis", norm=LogNorm(vmin=floor, vmax=params.MAP_SATURATION))
     ax.scatter(beacons[:, 0], beacons[:, 1], c="red", s=30, marker="^")
     fig.colorbar(image, ax=ax, label="(var x + var y) / 2  [m$^2$], saturated at 1")
     ax.set_title(title, fontsize=9)

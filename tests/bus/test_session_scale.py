@@ -63,3 +63,22 @@ def test_two_linked_routers_carry_messages_and_liveliness_between_their_clients(
             child.terminate()
             child.join(10)
         assert child.exitcode == 0  # SIGTERM ends the router process cleanly
+
+
+def test_a_run_spread_over_three_routers_records_the_same_digest_as_one_router(tmp_path):
+    from launcher import bench_swarm, runner
+    from recordings import inspect
+    from recordings.digest import digest
+
+    s = bench_swarm.swarm_scenario(12, 1.0)
+    results, digests = [], []
+    for n in (1, 3):
+        out = tmp_path / f"routers{n}.mcap"
+        results.append(runner.execute(s, out, routers=n))
+        digests.append(digest(out))
+        control = inspect.summarize(out)["control_plane"]
+        assert control["published"] == control["recorded"] > 0  # lossless across router hops
+    assert [r.routers for r in results] == [1, 3]
+    assert [r.stopped for r in results] == ["completed", "completed"] and not any(r.failures for r in results)
+    assert {"router1", "router2"} <= set(results[1].pids) and "router1" not in results[0].pids
+    assert digests[0] == digests[1]
