@@ -283,6 +283,9 @@ def _serve(bus, s: scn.Scenario, realtime: bool, stall_s: float, stop: threading
                     wake.pop(agent, None)
             commands = {agent: message.command for agent, message in done.items() if agent in robots}
             if final:
+                # Release the agents only now: one that left before its Done was taken could be
+                # recorded as crashed (its token's end overtaking its Done).
+                bus.publish(keys.CONTROL, "end", Control(sim_ns=sim_ns, verb="end", process="world"))
                 break
             tick += 1
             if realtime:

@@ -154,6 +154,9 @@ def run_agent(bus, me: str, behaviour: Behaviour, run_seed: int, stop: threading
     world_gone = threading.Event()
     sense_key = bus.key(keys.SENSE, me)
     links_key = bus.key(keys.LINKS, me)
+    end_key = bus.key(keys.CONTROL, "end")
+    released = threading.Event()
+    bus.subscribe(end_key)
     bus.subscribe(links_key)
     if behaviour.needs_sense:
         bus.subscribe(sense_key)
@@ -192,6 +195,8 @@ def run_agent(bus, me: str, behaviour: Behaviour, run_seed: int, stop: threading
             row = bus.decode(payload, Links, key)
             if row is not None and row.tick >= tick:
                 rows[row.tick] = row
+        elif key == end_key:
+            released.set()
 
     def pump(until: Callable[[], bool]) -> None:
         """Take inbound messages until ``until()`` holds (raises :class:`_Stop` when told to stop)."""
@@ -261,6 +266,14 @@ def run_agent(bus, me: str, behaviour: Behaviour, run_seed: int, stop: threading
             last_ns = sim_ns
             tick += 1
             if final:
+                # Stay until the world releases us (``control/end``, or it is gone): leaving at
+                # once ends this agent's liveliness token, and that end can reach the world
+                # before its Done does (seen with 1000 agents) — recorded as a crash.
+                while not (released.is_set() or world_gone.is_set() or stop.is_set()):
+                    try:
+                        take(*bus.inbox.get(timeout=0.1))
+                    except queue.Empty:
+                        pass
                 break
     except _Stop as exc:
         reason = str(exc)

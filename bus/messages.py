@@ -210,7 +210,8 @@ class Control(msgspec.Struct, frozen=True):
 
     Verbs: ``stop`` (the recorder finishes), ``crashed`` (a process's liveliness token vanished
     before it finished; ``process`` names it, ``detail`` says how), ``stalled`` (the world gave
-    up waiting for an agent's ``done``).
+    up waiting for an agent's ``done``), ``end`` (the world has taken every agent's final
+    ``done``: agents may leave).
     """
 
     sim_ns: int

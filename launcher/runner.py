@@ -286,6 +286,9 @@ def execute(
             wall_s = time.monotonic() - run_t0
             # Agents finish by themselves after the final tick; anything left is stopped.
             if stopped == "completed":
+                # The world exits 0 only after its final tick; the last Tick samples may still be
+                # in flight here, and the stop/stats times below are recorded content.
+                completed = last_tick
                 supervisor.wait(agents, 30.0)
             supervisor.terminate(agents + ["world"])
             for name, code in supervisor.failures():

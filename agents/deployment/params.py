@@ -7,19 +7,21 @@ from __future__ import annotations
 
 import math
 
+from agents.localization import params as thesis
+
 D_MAX = 0.25
 """Maximum beacon-to-robot sensing distance d_MAX (Sec. 4.3.2); triangle-grid side (Fig. 50)."""
 
-BEACON_VAR = 0.01
+BEACON_VAR = thesis.BEACON_VAR
 """sigma_B^2 of the anchor beacons' positions, m^2 (isotropic)."""
 
-BEARING_VAR = 0.001
+BEARING_VAR = thesis.BEARING_VAR
 """sigma_A^2 of every bearing measurement, rad^2 (Fig. 45)."""
 
 GOOD_VARIANCE = 0.1
 """A point is well localized when its predicted variance is below this, m^2 (Sec. 6.2.1)."""
 
-VARIANCE_CAP = 1.0
+VARIANCE_CAP = thesis.MAP_SATURATION
 """Variances are saturated here for metrics and display (uncovered points count as the cap)."""
 
 SELF_RANGE = 2.0 * D_MAX
