@@ -294,5 +294,6 @@ def _serve(bus, s: scn.Scenario, realtime: bool, stall_s: float, stop: threading
                     time.sleep(ahead)
     finally:
         bus.publish(keys.STATS, "world", Stats(sim_ns=sim_ns, process="world", published=bus.published(), malformed=bus.malformed))
+        bus.flush_to_recorder()
     if stop.is_set():
         print(f"[world] stopped at tick {tick}", file=sys.stderr, flush=True)

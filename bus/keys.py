@@ -15,6 +15,7 @@ Everything a run publishes lives under ``swarm/<run>/``::
     swarm/<run>/stats/<process>      a process's final publish counters           control plane
     swarm/<run>/control/<verb>       stop (recorder finishes), crashed, stalled  control plane
     swarm/<run>/alive/<process>      liveliness tokens                            (not recorded)
+    swarm/<run>/ack/recorder         the recorder's queryable: a flush barrier     (not recorded)
     swarm/<run>/viz/...              visualization (Foxglove schemas)              control plane
 """
 
@@ -36,6 +37,7 @@ LINKS = "links"
 STATS = "stats"
 CONTROL = "control"
 ALIVE = "alive"
+ACK = "ack"
 VIZ = "viz"
 
 #: Kinds carried on the radio plane: the only ones that pass the channel model.

@@ -279,6 +279,7 @@ def run_agent(bus, me: str, behaviour: Behaviour, run_seed: int, stop: threading
         reason = str(exc)
     finally:
         bus.publish(keys.STATS, me, Stats(sim_ns=last_ns, process=me, published=bus.published(), malformed=bus.malformed))
+        bus.flush_to_recorder()
     if reason != "final":
         print(f"[{me}] ended at tick {tick}: {reason}", file=sys.stderr, flush=True)
     return reason

@@ -183,6 +183,17 @@ class Bus:
             )
         )
 
+    def flush_to_recorder(self, timeout: float = 10.0) -> bool:
+        """Return once everything this process published before has reached the recorder.
+
+        A query to the recorder's ``ack`` queryable travels the same links as the earlier
+        samples, behind them, so its reply proves they arrived. Needed before a process exits:
+        a sample still queued when the session closes can be lost (seen with 1000 agents
+        leaving at once: ~200 ``stats`` never recorded). False if no recorder answered.
+        """
+        replies = self.session.get(self.key(keys.ACK, "recorder"), timeout=timeout)
+        return any(True for _ in replies)
+
     def decode(self, payload: bytes, message_type: type[codec.T], key: str = "?") -> codec.T | None:
         """Typed decode; a malformed payload is counted, logged to stderr and answered with ``None``."""
         try:

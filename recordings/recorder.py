@@ -274,11 +274,16 @@ def record(*, connect: str, run: str, path: Path, metadata: dict[str, str], atta
     session = zenoh.open(config(mode="client", connect=connect))
     try:
         source = Intake(session, keys.wildcard(run))
+        # Flush barrier for exiting processes (bus.session.Bus.flush_to_recorder): a query that
+        # reaches us has come behind every sample its sender published before it.
+        ack_key = keys.key(run, keys.ACK, "recorder")
+        ack = session.declare_queryable(ack_key, lambda query: query.reply(ack_key, b""))
         token = session.liveliness().declare_token(keys.key(run, keys.ALIVE, "recorder"))
         try:
             reason = drain(source, sink, should_finish=should_finish)
         finally:
             source.close()
+            ack.undeclare()
         shortfall = sink.completeness.shortfall(writer.counts)
         if shortfall:
             writer.add_metadata("shortfall", {k: f"recorded {r} of {p} published" for k, (r, p) in shortfall.items()})
