@@ -9,7 +9,6 @@ true ones. :class:`BeaconBehaviour` is the per-tick logic; :func:`main` the proc
 from __future__ import annotations
 
 import math
-import threading
 
 from bus import lockstep
 from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
@@ -50,14 +49,5 @@ class BeaconBehaviour:
 
 def main(connect: str, run: str, s: scn.Scenario, beacon_id: str) -> None:
     """Body of one beacon process."""
-    from bus import session
-
     beacon = next(b for b in s.beacons if b.id == beacon_id)
-    stop = threading.Event()
-    lockstep.install_stop_signals(stop)
-    with session.client(connect) as zs:
-        bus = session.Bus(zs, run, beacon_id)
-        try:
-            lockstep.run_agent(bus, beacon_id, BeaconBehaviour(beacon, s.seed), s.seed, stop)
-        finally:
-            bus.close()
+    lockstep.serve(connect, run, beacon_id, BeaconBehaviour(beacon, s.seed), s.seed)

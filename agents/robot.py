@@ -12,7 +12,6 @@ speeds for its path (``launcher.scenario.path_command`` on its estimated pose).
 
 from __future__ import annotations
 
-import threading
 
 import numpy as np
 
@@ -118,14 +117,5 @@ class RobotBehaviour:
 
 def main(connect: str, run: str, s: scn.Scenario, robot_id: str) -> None:
     """Body of one robot process."""
-    from bus import session
-
     robot = next(r for r in s.robots if r.id == robot_id)
-    stop = threading.Event()
-    lockstep.install_stop_signals(stop)
-    with session.client(connect) as zs:
-        bus = session.Bus(zs, run, robot_id)
-        try:
-            lockstep.run_agent(bus, robot_id, RobotBehaviour(robot, s), s.seed, stop)
-        finally:
-            bus.close()
+    lockstep.serve(connect, run, robot_id, RobotBehaviour(robot, s), s.seed)

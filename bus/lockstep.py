@@ -283,3 +283,18 @@ def run_agent(bus, me: str, behaviour: Behaviour, run_seed: int, stop: threading
     if reason != "final":
         print(f"[{me}] ended at tick {tick}: {reason}", file=sys.stderr, flush=True)
     return reason
+
+
+def serve(connect: str, run: str, me: str, behaviour: Behaviour, run_seed: int) -> str:
+    """Body of one agent process: open a session to ``connect``, run ``behaviour`` as ``me``
+    until the final tick (or SIGTERM), and close everything. Returns :func:`run_agent`'s reason."""
+    from bus import session
+
+    stop = threading.Event()
+    install_stop_signals(stop)
+    with session.client(connect) as zs:
+        bus = session.Bus(zs, run, me)
+        try:
+            return run_agent(bus, me, behaviour, run_seed, stop)
+        finally:
+            bus.close()
