@@ -12,7 +12,7 @@ import math
 
 from bus import lockstep
 from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
-from launcher import scenario as scn
+from agents import scenario as scn
 
 
 class BeaconBehaviour:

@@ -16,9 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from agents import localization as loc
+from agents import paths
 from bus import lockstep
 from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
-from launcher import scenario as scn
+from agents import scenario as scn
 
 #: Ticks a robot waits for replies before it asks again for a beacon it sees but does not know;
 #: doubled after each unanswered request (a beacon seen beyond radio range never answers).
@@ -99,7 +100,7 @@ class RobotBehaviour:
                     if estimate is not None:
                         updated = bool(self.ekf.update(estimate.pose, estimate.covariance))
         pose = np.asarray(self.ekf.x, dtype=float).reshape(3)
-        command = scn.path_command(self.robot, tick, self.scenario.dt, pose, self.target)
+        command = paths.path_command(self.robot, tick, self.scenario.dt, pose, self.target)
         self.target = command.target
         w_right, w_left = loc.unicycle_to_wheel_speeds(command.v, command.omega, self.robot.wheel_radius, self.robot.axle)
         state = State(

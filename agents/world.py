@@ -25,7 +25,7 @@ import numpy as np
 from agents.localization import bearings_to, unicycle, wheel_speeds_to_unicycle, wrap_angle
 from bus import channel, keys, lockstep
 from bus.messages import Bearing, Control, Done, Hello, Links, Sense, Stats, Tick, Truth
-from launcher import scenario as scn
+from agents import scenario as scn
 
 #: Wall seconds the world waits for one tick's ``Done`` messages before declaring the laggards stalled.
 STALL_S = 60.0

@@ -42,7 +42,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 if TYPE_CHECKING:  # the scenario schema, for type hints only (bus does not depend on launcher)
-    from launcher.scenario import Partition, Radio
+    from agents.scenario import Partition, Radio
 
 OUT_OF_RANGE_REASON = "out_of_range"
 PARTITION_REASON = "partition"

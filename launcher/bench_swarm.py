@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from launcher import scenario as scn
+from agents import scenario as scn
 
 #: Beacons per unit area of the bench's mission (one per 0.25 m^2 cell) and the radio/sensor range.
 CELL_M = 0.5

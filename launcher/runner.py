@@ -27,7 +27,8 @@ from typing import Any
 import msgspec
 
 from bus import keys
-from launcher import scenario as scn
+from agents import scenario as scn
+from launcher import scenarios
 from launcher.errors import UsageError
 
 #: Agents connecting at once (started, liveliness token not yet seen): the router's accept
@@ -422,7 +423,7 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
 
 def demo(args: argparse.Namespace) -> int:
     """``swarm demo``: the embedded default scenario."""
-    return launch(scn.demo(), args)
+    return launch(scenarios.demo(), args)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -29,7 +29,7 @@ PRELOAD = [
     "zenoh",
     "bus.session",
     "bus.lockstep",
-    "launcher.scenario",
+    "agents.scenario",
     "agents.localization",
     "agents.world",
     "agents.robot",

@@ -4,7 +4,7 @@ import numpy as np
 
 from agents.beacon import BeaconBehaviour
 from bus.messages import PositionReply, PositionRequest, Radio
-from launcher import scenario as scn
+from agents import scenario as scn
 
 
 def request(src, wanted, seq=0):

@@ -6,7 +6,8 @@ import numpy as np
 from agents import localization as loc
 from agents.robot import REQUEST_RETRY_TICKS, RobotBehaviour
 from bus.messages import Bearing, PositionReply, PositionRequest, Radio, Sense
-from launcher import scenario as scn
+from agents import paths
+from agents import scenario as scn
 
 BEACONS = {"b1": (0.65, 0.7598076211353316), "b2": (0.65, 0.2401923788646684), "b3": (0.2, 0.5)}
 
@@ -73,7 +74,7 @@ def test_commands_are_the_paths_in_wheel_speeds():
     for tick in (0, 15):
         result = robot.step(tick, 0, sense(tick, r.pose, odometry=(0.0, 0.0) if tick else None), [])
         v, omega = loc.wheel_speeds_to_unicycle(*result.command, r.wheel_radius, r.axle)
-        expected = scn.path_command(r, tick, s.dt, result.state.pose)
+        expected = paths.path_command(r, tick, s.dt, result.state.pose)
         np.testing.assert_allclose([v, omega], [expected.v, expected.omega], atol=1e-12)
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from agents import localization as loc
 from agents.world import World
-from launcher import scenario as scn
+from agents import scenario as scn
 
 
 def scenario(**changes):

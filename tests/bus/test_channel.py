@@ -10,7 +10,7 @@ from scipy import stats
 
 from bus import channel
 from bus.channel import OUT_OF_RANGE, Link, LinkModel, decide, link_table
-from launcher.scenario import Bernoulli, GilbertElliott, NoLoss, Partition, Radio
+from agents.scenario import Bernoulli, GilbertElliott, NoLoss, Partition, Radio
 
 RUN_SEED = 20261212
 

@@ -7,7 +7,7 @@ import threading
 import time
 
 from launcher import bench_swarm, runner
-from launcher import scenario as scn
+from agents import scenario as scn
 from recordings import reader
 
 

@@ -3,7 +3,8 @@
 import re
 from pathlib import Path
 
-from launcher import scenario as scn
+from agents import scenario as scn
+from launcher import scenarios
 from recordings import reader
 
 
@@ -13,7 +14,7 @@ def test_demo_runs_records_and_summarizes(swarm, tmp_path):
     assert result.returncode == 0, result.stderr
     assert f"recording: {out}" in result.stdout
     assert re.search(r"tick 20/20", result.stderr)  # progress reached the last tick
-    demo = scn.demo()
+    demo = scenarios.demo()
     agents = set(scn.agent_ids(demo))
     hello, states, ticks = set(), {}, set()
     for key, sim_ns, _, message in reader.messages(out):

@@ -11,7 +11,7 @@ import numpy as np
 from agents import localization as loc
 from agents.robot import INITIAL_VARIANCE
 from bus.messages import PositionReply
-from launcher import scenario as scn
+from agents import scenario as scn
 from recordings import reader
 
 

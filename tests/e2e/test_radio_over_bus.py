@@ -7,7 +7,7 @@ import math
 import pytest
 
 from bus import channel
-from launcher import scenario as scn
+from agents import scenario as scn
 from recordings import reader
 
 

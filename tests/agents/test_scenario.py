@@ -10,10 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from launcher import scenario as sc
+from agents import scenario as sc
+from agents.scenario import ScenarioError
+from launcher import scenarios as shipped
 from launcher.errors import UsageError
 
-SCENARIOS = Path(sc.__file__).parent / "scenarios"
+SCENARIOS = Path(shipped.__file__).parent
 
 BASE = """\
 name = "base"
@@ -129,7 +131,7 @@ BAD = [
 @pytest.mark.parametrize("text, key, reason", [case[1:] for case in BAD], ids=[case[0] for case in BAD])
 def test_bad_scenario_names_file_key_and_reason(tmp_path, text, key, reason):
     path = write(tmp_path, text, "bad_scenario.toml")
-    with pytest.raises(UsageError) as caught:
+    with pytest.raises(ScenarioError) as caught:
         sc.load(path)
     message = str(caught.value)
     assert message.startswith(f"{path}: {key}: "), message
@@ -138,7 +140,7 @@ def test_bad_scenario_names_file_key_and_reason(tmp_path, text, key, reason):
 
 def test_no_agents_is_refused(tmp_path):
     path = write(tmp_path, 'name = "empty"\n')
-    with pytest.raises(UsageError, match=r"case\.toml: robots: scenario has no agents"):
+    with pytest.raises(ScenarioError, match=r"case\.toml: robots: scenario has no agents"):
         sc.load(path)
 
 
@@ -159,12 +161,12 @@ def test_unreadable_inputs_name_the_file(tmp_path):
         (write(tmp_path, "name = \n", "syntax.toml"), "invalid TOML"),
         (write(tmp_path, "[radio\n", "syntax2.toml"), "invalid TOML"),
     ]:
-        with pytest.raises(UsageError) as caught:
+        with pytest.raises(ScenarioError) as caught:
             sc.load(path)
         assert str(caught.value).startswith(f"{path}: ") and reason in str(caught.value)
     binary = tmp_path / "binary.toml"
     binary.write_bytes(b'name = "\xff"\n')
-    with pytest.raises(UsageError, match="binary.toml: not UTF-8"):
+    with pytest.raises(ScenarioError, match="binary.toml: not UTF-8"):
         sc.load(binary)
 
 
@@ -172,19 +174,19 @@ def test_unreadable_inputs_name_the_file(tmp_path):
 
 
 def test_every_shipped_example_loads_and_round_trips():
-    names = sc.examples()
+    names = shipped.examples()
     assert {"demo", "lossy", "thesis_trajectory"} <= set(names)
     assert names == sorted(p.stem for p in SCENARIOS.glob("*.toml"))
     for name in names:
         s = sc.load(SCENARIOS / f"{name}.toml")
-        assert s == sc.example(name) and s.name == name
+        assert s == shipped.example(name) and s.name == name
         assert sc.loads(sc.to_toml_bytes(s)) == s
     with pytest.raises(UsageError, match="no shipped scenario 'nope'"):
-        sc.example("nope")
+        shipped.example("nope")
 
 
 def test_demo_is_the_shipped_demo_toml_and_fits_its_brief():
-    s = sc.demo()
+    s = shipped.demo()
     assert s == sc.load(SCENARIOS / "demo.toml")
     assert s.mission == ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
     # Table 1: centre (0.5, 0.5), radius 0.3, angles pi/3, -pi/3, pi; plus at least one more.
@@ -227,7 +229,7 @@ def test_overrides_n_ticks_and_ids():
     assert (t.seed, t.duration, sc.n_ticks(t)) == (99, 0.25, 3)
     assert sc.with_overrides(s) == s
     for bad in ({"duration": 0.0}, {"duration": math.nan}, {"seed": -1}, {"duration": 0.01}):
-        with pytest.raises(UsageError):
+        with pytest.raises(ScenarioError):
             sc.with_overrides(s, **bad)
     assert sc.agent_ids(s) == ["b1", "b2", "b3", "r1", "r2"]
     assert sc.agent_ids(s, "beacon") == ["b1", "b2", "b3"] and sc.agent_ids(s, "robot") == ["r1", "r2"]
@@ -237,10 +239,10 @@ def test_overrides_n_ticks_and_ids():
 
 
 def test_structs_are_frozen():
-    s = sc.demo()
+    s = shipped.demo()
     with pytest.raises(AttributeError):
         s.seed = 1
-    assert hash(s) == hash(sc.demo())
+    assert hash(s) == hash(shipped.demo())
     assert msgspec.convert(msgspec.to_builtins(s), sc.Scenario) == s
 
 
@@ -250,62 +252,8 @@ def test_mission_contains_is_boundary_inclusive_and_handles_concave_polygons():
     assert sc.mission_contains(s, points).tolist() == [True, True, True, False, True, False, True, False]
 
 
-# --------------------------------------------------------------------------- path commands
-
-
-def unicycle(pose, v, omega, dt):
-    x, y, theta = pose
-    if abs(omega) < 1e-12:
-        return (x + v * dt * math.cos(theta), y + v * dt * math.sin(theta), theta)
-    return (
-        x + v / omega * (math.sin(theta + omega * dt) - math.sin(theta)),
-        y - v / omega * (math.cos(theta + omega * dt) - math.cos(theta)),
-        theta + omega * dt,
-    )
-
-
-@pytest.mark.parametrize("dt", [0.1, 0.05])
-def test_thesis_path_is_the_typical_trajectory_at_any_tick_length(dt):
-    robot = sc.loads(BASE).robots[0]
-    steps = round(3.0 / dt)
-    commands = [sc.path_command(robot, k, dt, (0.0, 0.0, 0.0)) for k in range(steps + 5)]
-    straight = round(1.0 / dt)
-    assert all(c[:2] == (0.8, 0.0) for c in commands[:straight])
-    assert all(c[:2] == (1.0, 2.5) for c in commands[straight:])  # after = "turn" keeps turning
-    pose = (0.0, 0.0, 0.0)
-    for c in commands[:steps]:
-        pose = unicycle(pose, c.v, c.omega, dt)
-    # 0.8 m straight, then 2 s on a circle of radius 1 / 2.5 = 0.4 m centred at (0.8, 0.4).
-    angle = 2.0 * 2.5
-    expected = (0.8 + 0.4 * math.sin(angle), 0.4 - 0.4 * math.cos(angle), angle)
-    assert np.allclose(pose, expected, atol=1e-9)
-    stop = sc.Robot(id="x", pose=(0, 0, 0), path=sc.ThesisPath(after="stop"))
-    assert sc.path_command(stop, round(3.0 / dt), dt, pose)[:2] == (0.0, 0.0)
-    assert sc.path_command(stop, round(3.0 / dt) - 1, dt, pose)[:2] == (1.0, 2.5)
-
-
-@pytest.mark.parametrize("loop", [False, True])
-def test_waypoint_path_visits_every_waypoint_in_order(loop):
-    points = ((0.8, 0.2), (0.8, 0.8), (0.2, 0.8))
-    robot = sc.Robot(id="x", pose=(0.2, 0.2, math.pi), path=sc.WaypointPath(points=points, speed=0.5, loop=loop))
-    pose, target, dt, visited = robot.pose, 0, 0.1, []
-    for k in range(400):
-        command = sc.path_command(robot, k, dt, pose, target)
-        if command.target != target:
-            visited.append(target)
-        target = command.target
-        assert 0.0 <= command.v <= 0.5 and abs(command.omega) <= 2.5
-        pose = unicycle(pose, command.v, command.omega, dt)
-    if loop:
-        assert visited[:6] == [0, 1, 2, 0, 1, 2]
-    else:
-        assert visited == [0, 1, 2] and target == 3
-        assert sc.path_command(robot, 400, dt, pose, target)[:2] == (0.0, 0.0)
-        assert math.dist(pose[:2], points[-1]) <= robot.path.tolerance
-
-
 def test_the_module_docstring_example_is_a_valid_scenario():
-    block = sc.__doc__.split("looks like::")[1].split("Public API")[0]
+    block = sc.schema.__doc__.split("looks like::")[1].split("Public API")[0]
     s = sc.loads(textwrap.dedent(block), "docstring")
     assert isinstance(s.radio.loss, sc.GilbertElliott) and len(s.radio.partitions) == 1
     assert sc.n_ticks(s) == 150 and sc.agent_ids(s, "robot") == ["r1", "r2"]

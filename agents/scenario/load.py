@@ -1,0 +1,215 @@
+"""Loading and validating scenario files: every way in names the file, the dotted key and the reason.
+
+:func:`loads` (bytes/str) and :func:`load` (a file) parse TOML into :class:`~agents.scenario.schema.Scenario`
+and run :func:`validate`, the semantic checks beyond the schema; :func:`with_overrides` applies the
+CLI's ``--seed`` / ``--duration``. Errors are :class:`ScenarioError` (a ``ValueError``):
+``"<file>: <dotted.key>: <reason>"``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, get_args
+
+import msgspec
+import numpy as np
+
+from agents.deployment import polygon
+from agents.scenario.schema import (
+    _INFINITE_OK,
+    RESERVED_IDS,
+    Loss,
+    RobotPath,
+    Scenario,
+    WaypointPath,
+)
+from bus.keys import check_name
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used: the message names the file, the dotted key and the reason."""
+
+
+_AT = re.compile(r"^(?P<reason>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
+_FIELD = re.compile(r"(unknown|missing required) field `(?P<field>[^`]+)`")
+#: The tag values of each tagged union, by tag key (for "expected one of" in error messages).
+_TAGS = {
+    "model": tuple(kind.__struct_config__.tag for kind in get_args(Loss)),
+    "kind": tuple(kind.__struct_config__.tag for kind in get_args(RobotPath)),
+}
+
+
+def _translate(error: msgspec.ValidationError) -> tuple[str, str]:
+    """``(dotted key, reason)`` from msgspec's ``"... - at `$.radio.loss.p`"`` message."""
+    match = _AT.match(str(error))
+    assert match is not None  # the pattern matches any string
+    reason, path = match["reason"], (match["path"] or "").lstrip(".")
+    field = _FIELD.search(reason)
+    if field is not None:
+        path = f"{path}.{field['field']}" if path else field["field"]
+        reason = "unknown key" if field.group(1) == "unknown" else "required key is missing"
+    elif reason.startswith("Invalid value") and path.rsplit(".", 1)[-1] in _TAGS:
+        choices = ", ".join(repr(t) for t in _TAGS[path.rsplit(".", 1)[-1]])
+        reason = f"{reason[0].lower()}{reason[1:]} (expected one of {choices})"
+    return path or "<top level>", reason
+
+
+def loads(data: bytes | str, source: str = "<string>") -> Scenario:
+    """Parse and validate scenario TOML; ``source`` names the file in error messages."""
+    if isinstance(data, bytes):
+        try:
+            data = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ScenarioError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    try:
+        raw = tomllib.loads(data)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+    try:
+        scenario = msgspec.convert(raw, Scenario)
+    except msgspec.ValidationError as exc:
+        key, reason = _translate(exc)
+        raise ScenarioError(f"{source}: {key}: {reason}") from None
+    return validate(scenario, source)
+
+
+def load(path: Path | str) -> Scenario:
+    """Load and validate a scenario file; raises :class:`ScenarioError` naming file, key and reason."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario file: {exc.strerror or exc}") from None
+    return loads(data, source=str(path))
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _floats(obj: Any, path: str) -> Iterator[tuple[str, float]]:
+    """Every float leaf of a builtins tree with its dotted key."""
+    if isinstance(obj, float):
+        yield path, obj
+    elif isinstance(obj, dict):
+        for key, value in obj.items():
+            yield from _floats(value, f"{path}.{key}" if path else key)
+    elif isinstance(obj, (list, tuple)):
+        for i, value in enumerate(obj):
+            yield from _floats(value, f"{path}[{i}]")
+
+
+def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
+    """``(dotted key, reason)`` for each semantic error, in file order (first is reported)."""
+    for key, value in _floats(msgspec.to_builtins(s), ""):
+        if math.isnan(value) or (math.isinf(value) and key not in _INFINITE_OK):
+            yield key, f"must be a finite number, got {value}"
+            return
+    try:
+        check_name(s.name, "scenario name")
+    except ValueError as exc:
+        yield "name", str(exc)
+
+    mission = np.asarray(s.mission, dtype=float).reshape(-1, 2)
+    try:
+        polygon.validate_polygon(mission, "polygon")
+        mission_ok = True
+    except ValueError as exc:
+        mission_ok = False
+        yield "mission", str(exc)
+
+    seen: dict[str, str] = {}
+    agents = [(f"beacons[{i}]", b.id) for i, b in enumerate(s.beacons)]
+    agents += [(f"robots[{i}]", r.id) for i, r in enumerate(s.robots)]
+    if not agents:
+        yield "robots", "scenario has no agents (give at least one beacon or robot)"
+    for where, agent_id in agents:
+        try:
+            check_name(agent_id, "agent id")
+        except ValueError as exc:
+            yield f"{where}.id", str(exc)
+            continue
+        if agent_id in RESERVED_IDS:
+            yield f"{where}.id", f"agent id {agent_id!r} is reserved for a process ({', '.join(sorted(RESERVED_IDS))})"
+        elif agent_id in seen:
+            yield f"{where}.id", f"duplicate agent id {agent_id!r} (also {seen[agent_id]}.id)"
+        else:
+            seen[agent_id] = where
+
+    if mission_ok:
+        for i, b in enumerate(s.beacons):
+            if not polygon.contains(mission, np.asarray(b.position)):
+                yield f"beacons[{i}].position", f"{list(b.position)} is outside the mission polygon"
+        for i, r in enumerate(s.robots):
+            if not polygon.contains(mission, np.asarray(r.pose[:2])):
+                yield f"robots[{i}].pose", f"{list(r.pose[:2])} is outside the mission polygon"
+            if isinstance(r.path, WaypointPath):
+                if not r.path.points:
+                    yield f"robots[{i}].path.points", "needs at least one waypoint"
+                for j, p in enumerate(r.path.points):
+                    if not polygon.contains(mission, np.asarray(p)):
+                        yield f"robots[{i}].path.points[{j}]", f"{list(p)} is outside the mission polygon"
+
+    localizing = [r.id for r in s.robots if r.localize]
+    if localizing and len(s.beacons) < 3:
+        yield "beacons", (
+            f"robot {localizing[0]!r} localizes, which needs at least 3 beacons (ToTal); "
+            f"got {len(s.beacons)} (or set localize = false)"
+        )
+
+    if s.duration < s.dt:
+        yield "duration", f"{s.duration} s is shorter than one tick (dt = {s.dt} s)"
+
+    for i, part in enumerate(s.radio.partitions):
+        where = f"radio.partitions[{i}]"
+        if not part.end > part.start:
+            yield f"{where}.end", f"must be after start ({part.start} s), got {part.end} s"
+        if not part.groups:
+            yield f"{where}.groups", "needs at least one group"
+        member: dict[str, str] = {}
+        for g, group in enumerate(part.groups):
+            if not group:
+                yield f"{where}.groups[{g}]", "group is empty"
+            for m, agent_id in enumerate(group):
+                key = f"{where}.groups[{g}][{m}]"
+                if agent_id not in seen:
+                    yield key, f"unknown agent id {agent_id!r}"
+                elif agent_id in member:
+                    yield key, f"agent {agent_id!r} is already in {member[agent_id]}"
+                else:
+                    member[agent_id] = f"{where}.groups[{g}]"
+
+
+def validate(s: Scenario, source: str = "<scenario>") -> Scenario:
+    """Return ``s`` if it is meaningful; else raise ``ScenarioError("<source>: <key>: <reason>")``.
+
+    Checks beyond the schema: finite numbers, valid/unique/unreserved ids, a simple mission
+    polygon with >= 3 vertices, agents and waypoints inside it, >= 3 beacons if a robot
+    localizes, at least one tick, partitions with end > start naming known ids once.
+    """
+    for key, reason in _problems(s):
+        raise ScenarioError(f"{source}: {key}: {reason}")
+    return s
+
+
+def with_overrides(s: Scenario, seed: int | None = None, duration: float | None = None) -> Scenario:
+    """``s`` with the CLI's ``--seed`` / ``--duration`` applied (None keeps the scenario's)."""
+    changes: dict[str, Any] = {}
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ScenarioError(f"--seed: must be an integer >= 0, got {seed!r}")
+        changes["seed"] = seed
+    if duration is not None:
+        if not (isinstance(duration, (int, float)) and 0 < duration < math.inf):
+            raise ScenarioError(f"--duration: must be a positive finite number of seconds, got {duration!r}")
+        changes["duration"] = float(duration)
+    return validate(msgspec.structs.replace(s, **changes), f"{s.name} (with overrides)")
+
+

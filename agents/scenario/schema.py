@@ -1,0 +1,318 @@
+"""Scenario files: the schema, its defaults, loading, validation and the canonical encoding.
+
+This module is the ONE place that knows what a scenario holds and what its defaults are (the
+defaults of the Structs below). Nothing else parses scenario TOML. A scenario file looks like::
+
+    name = "demo"                 # run name; a valid key chunk (bus.keys.check_name)
+    seed = 7                      # run seed (>= 0)
+    dt = 0.1                      # tick length, s (> 0)
+    duration = 15.0               # simulated seconds (> 0); n_ticks = ceil(duration / dt)
+    mission = [[0, 0], [1, 0], [1, 1], [0, 1]]    # simple polygon, >= 3 vertices, m
+
+    [[beacons]]
+    id = "b1"
+    position = [0.65, 0.76]       # m, inside the mission polygon
+    variance = 0.0001             # isotropic position variance, m^2 (>= 0)
+    [[beacons]]                   # >= 3 beacons when a robot localizes
+    id = "b2"
+    position = [0.65, 0.24]
+    [[beacons]]
+    id = "b3"
+    position = [0.2, 0.5]
+
+    [[robots]]
+    id = "r1"
+    pose = [0.0, 0.0, 0.0]        # x, y (m), theta (rad); inside the mission polygon
+    speed_noise = 0.01            # odometry variance of measured v, (m/s)^2
+    [robots.path]
+    kind = "thesis"               # the thesis's typical trajectory (Sec. 6.1.1)
+
+    [[robots]]
+    id = "r2"
+    pose = [0.9, 0.9, 3.14]
+    [robots.path]
+    kind = "waypoints"
+    points = [[0.2, 0.8], [0.5, 0.2]]
+    speed = 0.5
+
+    [sensors]
+    bearing_var = 0.001           # rad^2
+    range = inf                   # m
+    fov = 6.283185307179586       # rad, in (0, 2 pi]
+
+    [radio]
+    range = 0.8                   # m
+    latency = 0                   # extra ticks (0: delivered at the next tick)
+    duplicate = 0.0               # probability that a delivered message arrives twice
+    [radio.loss]
+    model = "gilbert_elliott"     # "none" | "bernoulli" (p) | "gilbert_elliott"
+    p_gb = 0.05                   # P(good -> bad) per tick
+    p_bg = 0.5                    # P(bad -> good) per tick
+    loss_good = 0.0
+    loss_bad = 1.0
+    [[radio.partitions]]          # links between groups are cut while start <= t < end (s)
+    start = 5.0
+    end = 8.0
+    groups = [["r1", "b1"], ["r2"]]   # agents in no group form one more, implicit group
+
+    [localization]
+    trigger = 0.02                # m: update when sqrt(P_xx + P_yy) exceeds it
+    method = "best"               # "best" | "fused" | "lsq" (agents.localization.fusion)
+
+Public API:
+
+- :func:`load` (file), :func:`loads` (bytes/str), :func:`demo`, :func:`example`,
+  :func:`examples` — every way in raises :class:`agents.scenario.ScenarioError` with
+  ``"<file>: <dotted.key>: <reason>"`` for unknown keys, wrong types and impossible values.
+- :func:`validate` — the semantic checks (also run by :func:`with_overrides`).
+- :func:`with_overrides`, :func:`n_ticks`, :func:`tick_time_ns`, :func:`agent_ids`,
+  :func:`describe` (string metadata for the recording), :func:`to_toml_bytes` (canonical bytes:
+  the MCAP attachment; ``loads(to_toml_bytes(s)) == s``).
+- :func:`path_command` — a robot's commanded ``(v, omega)`` at a tick for its path (part of the
+  scenario's meaning), :func:`mission_contains` — point-in-mission test.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal, Union
+
+import msgspec
+import numpy as np
+
+from agents.localization import params as thesis
+from agents.deployment import polygon
+__all__ = ["TAU", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Scenario", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
+
+TAU = 2.0 * math.pi
+
+Probability = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+Variance = Annotated[float, msgspec.Meta(ge=0.0)]
+Positive = Annotated[float, msgspec.Meta(gt=0.0)]
+NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]
+Count = Annotated[int, msgspec.Meta(ge=0)]
+Point = tuple[float, float]
+
+#: Process names that agents may not take (they name hello/stats keys of their own).
+RESERVED_IDS = frozenset({"world", "launcher", "recorder"})
+
+#: Float fields where ``inf`` means "unlimited" (every other float must be finite).
+_INFINITE_OK = frozenset({"sensors.range", "radio.range"})
+
+_UNIT_SQUARE: tuple[Point, ...] = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
+
+
+
+class _Schema(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """Base of every scenario Struct: unknown keys refused, values immutable."""
+
+
+# --------------------------------------------------------------------------- robots' paths
+
+
+class ThesisPath(_Schema, tag_field="kind", tag="thesis"):
+    """The thesis's typical trajectory (Sec. 6.1.1, Fig. 40), started from the robot's pose.
+
+    ``straight_steps`` steps at ``straight_speed``, then ``turn_steps`` steps at ``turn_speed``
+    turning ``turn_step`` rad per step (sign = direction, + is counter-clockwise); a step lasts
+    ``step`` s (0.1 s: 8 cm, then 10 cm per step on a 0.4 m radius, design.md). Afterwards the
+    robot stops (``after = "stop"``) or keeps turning (``"turn"``). The command depends on
+    simulated time only, so the trajectory does not change with the tick length ``dt``.
+    """
+
+    straight_steps: Count = thesis.STRAIGHT_STEPS
+    straight_speed: NonNegative = thesis.STRAIGHT_SPEED
+    turn_steps: Count = thesis.TURN_STEPS
+    turn_speed: NonNegative = thesis.TURN_SPEED
+    turn_step: float = thesis.TURN_DTHETA
+    step: Positive = thesis.DT
+    after: Literal["stop", "turn"] = "turn"
+
+
+class WaypointPath(_Schema, tag_field="kind", tag="waypoints"):
+    """Go to each waypoint in turn (a go-to-goal controller on the robot's ESTIMATED pose).
+
+    A waypoint counts as reached within ``tolerance`` m; then the next one is the target (after
+    the last: stop, or start again at the first if ``loop``). Commands: ``omega =
+    clip(turn_gain * heading_error, -max_turn, max_turn)``, ``v = speed * max(0,
+    cos(heading_error))``, capped so one tick does not overshoot the waypoint.
+    """
+
+    points: tuple[Point, ...]
+    speed: Positive = 0.5
+    tolerance: Positive = 0.05
+    turn_gain: Positive = 3.0
+    max_turn: Positive = 2.5
+    loop: bool = False
+
+
+RobotPath = Union[ThesisPath, WaypointPath]
+
+
+# --------------------------------------------------------------------------- agents
+
+
+class Beacon(_Schema):
+    """A static beacon: its position and the isotropic variance of that position (m^2)."""
+
+    id: str
+    position: Point
+    variance: Variance = 0.0
+
+
+class Robot(_Schema):
+    """A unicycle robot (Eq. 27), its noises and its path.
+
+    ``speed_noise`` / ``turn_noise``: odometry variances of the measured v ((m/s)^2) and omega
+    ((rad/s)^2) — the thesis's R_w = 0.01 is ``speed_noise``. ``motion_speed_noise`` /
+    ``motion_turn_noise``: variances of the executed v and omega around the command (the world's
+    ground truth). ``localize``: whether the robot runs ToTal + EKF (needs >= 3 beacons).
+    """
+
+    id: str
+    pose: tuple[float, float, float]
+    wheel_radius: Positive = 0.05
+    axle: Positive = 0.2
+    speed_noise: Variance = thesis.ODOMETRY_SPEED_VAR
+    turn_noise: Variance = thesis.ODOMETRY_TURN_VAR
+    motion_speed_noise: Variance = 0.0
+    motion_turn_noise: Variance = 0.0
+    localize: bool = True
+    path: RobotPath = ThesisPath()
+
+
+# --------------------------------------------------------------------------- sensing, radio
+
+
+class Sensors(_Schema):
+    """Bearing sensors of the robots: noise variance (rad^2), range (m), field of view (rad)."""
+
+    bearing_var: Variance = thesis.BEARING_VAR
+    range: Positive = math.inf
+    fov: Annotated[float, msgspec.Meta(gt=0.0, le=TAU)] = TAU
+
+
+class NoLoss(_Schema, tag_field="model", tag="none"):
+    """Every in-range, unpartitioned message is delivered."""
+
+
+class Bernoulli(_Schema, tag_field="model", tag="bernoulli"):
+    """Each message is dropped independently with probability ``p``."""
+
+    p: Probability
+
+
+class GilbertElliott(_Schema, tag_field="model", tag="gilbert_elliott"):
+    """Two-state Markov loss per directed link, stepped once per tick by the world.
+
+    good -> bad with ``p_gb``, bad -> good with ``p_bg``; a message is lost with ``loss_good``
+    or ``loss_bad`` in the link's current state. Bad runs last 1/p_bg ticks on average; the
+    stationary bad fraction is p_gb / (p_gb + p_bg).
+    """
+
+    p_gb: Probability
+    p_bg: Probability
+    loss_good: Probability = 0.0
+    loss_bad: Probability = 1.0
+
+
+Loss = Union[NoLoss, Bernoulli, GilbertElliott]
+
+
+class Partition(_Schema):
+    """While ``start <= t < end`` (s), links between different ``groups`` are cut.
+
+    Agents listed in no group form one more, implicit group.
+    """
+
+    start: NonNegative
+    end: Positive
+    groups: tuple[tuple[str, ...], ...]
+
+
+class Radio(_Schema):
+    """Agent-to-agent radio: range (m), loss model, latency (ticks), duplication, partitions."""
+
+    range: Positive = math.inf
+    loss: Loss = NoLoss()
+    latency: Count = 0
+    duplicate: Probability = 0.0
+    partitions: tuple[Partition, ...] = ()
+
+
+class Localization(_Schema):
+    """EKF update trigger (m, on the filter's own covariance) and the >3-beacon method."""
+
+    trigger: Positive = thesis.TRIGGER_THRESHOLD
+    method: Literal["best", "fused", "lsq"] = "best"
+
+
+class Scenario(_Schema):
+    """One run: mission polygon, agents, sensors, radio, tick length, duration, seed."""
+
+    name: str
+    seed: Count = 0
+    dt: Positive = 0.1
+    duration: Positive = 15.0
+    mission: tuple[Point, ...] = _UNIT_SQUARE
+    beacons: tuple[Beacon, ...] = ()
+    robots: tuple[Robot, ...] = ()
+    sensors: Sensors = Sensors()
+    radio: Radio = Radio()
+    localization: Localization = Localization()
+
+
+
+# --------------------------------------------------------------------------- derived facts
+
+
+def n_ticks(s: Scenario) -> int:
+    """Number of ticks in the run: ``ceil(duration / dt)`` (tolerant of float round-off)."""
+    return max(1, math.ceil(s.duration / s.dt - 1e-9))
+
+
+def tick_time_ns(s: Scenario, tick: int) -> int:
+    """Simulated time of ``tick`` in integer ns (``round(tick * dt * 1e9)``), the MCAP log_time."""
+    return round(tick * s.dt * 1e9)
+
+
+def agent_ids(s: Scenario, kind: Literal["beacon", "robot"] | None = None) -> list[str]:
+    """Agent ids of one kind in file order, or all (beacons first, then robots)."""
+    beacons = [b.id for b in s.beacons]
+    robots = [r.id for r in s.robots]
+    if kind == "beacon":
+        return beacons
+    if kind == "robot":
+        return robots
+    if kind is None:
+        return beacons + robots
+    raise ValueError(f"kind must be 'beacon', 'robot' or None, got {kind!r}")
+
+
+def describe(s: Scenario) -> dict[str, str]:
+    """String metadata of a run's scenario (for the MCAP ``run`` metadata record)."""
+    return {
+        "scenario": s.name,
+        "seed": str(s.seed),
+        "dt": repr(s.dt),
+        "duration": repr(s.duration),
+        "ticks": str(n_ticks(s)),
+        "beacons": str(len(s.beacons)),
+        "robots": str(len(s.robots)),
+        "loss_model": loss_model(s.radio.loss),
+    }
+
+
+def loss_model(loss: Loss) -> str:
+    """The ``model`` tag of a loss model: ``"none"``, ``"bernoulli"`` or ``"gilbert_elliott"``."""
+    return str(type(loss).__struct_config__.tag)
+
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def mission_contains(s: Scenario, points: np.ndarray) -> np.ndarray:
+    """Whether points (..., 2) lie in the mission polygon (boundary included): bool (...)."""
+    return polygon.contains(np.asarray(s.mission, dtype=float), np.asarray(points, dtype=float))
+
