@@ -26,8 +26,8 @@ salted ``hash``), so every process on every machine takes the same decision. Rul
    ``deliver_tick_offset = latency``: ticks after the earliest tick the lockstep allows (the
    tick at which the receiver takes the decision).
 
-The scenario's ``radio`` section (:class:`launcher.scenario.Radio`) parametrizes the world side;
-this module reads it by attribute and never imports the launcher.
+The scenario's ``radio`` section (:class:`agents.scenario.Radio`) parametrizes the world side;
+this module reads it by attribute.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ import msgspec
 import numpy as np
 from scipy.spatial import cKDTree
 
-if TYPE_CHECKING:  # the scenario schema, for type hints only (bus does not depend on launcher)
+if TYPE_CHECKING:  # the scenario schema, for type hints only
     from agents.scenario import Partition, Radio
 
 OUT_OF_RANGE_REASON = "out_of_range"
@@ -240,6 +240,7 @@ class LinkTable(Mapping[str, Row]):
         self.partitioned, self.loss, self.burst = partitioned, loss, burst
         self.latency, self.duplicate = latency, duplicate
         self._bounds = np.searchsorted(dst, np.arange(len(self.ids) + 1))
+        self._by_sender: tuple[np.ndarray, np.ndarray] | None = None
 
     def __getitem__(self, receiver: str) -> Row:
         """Receiver's row (senders in range only, in ``ids`` order); KeyError for an unknown id."""
@@ -266,9 +267,15 @@ class LinkTable(Mapping[str, Row]):
     def __len__(self) -> int:
         return len(self.ids)
 
-    def link(self, receiver: str, src: str) -> Link:
-        """The link from ``src`` to ``receiver`` (:data:`OUT_OF_RANGE` if not in range)."""
-        return self[receiver][src]
+    def hearers(self, sender: str) -> list[str]:
+        """The receivers in radio range of ``sender`` (partitioned or not), in ``ids`` order:
+        the agents a broadcast of ``sender`` can reach."""
+        if self._by_sender is None:
+            order = np.argsort(self.src, kind="stable")
+            self._by_sender = (order, np.searchsorted(self.src[order], np.arange(len(self.ids) + 1)))
+        order, bounds = self._by_sender
+        i = self.index[sender]
+        return [self.ids[int(self.dst[m])] for m in np.sort(order[bounds[i]:bounds[i + 1]])]
 
 
 def _labels(groups: Sequence[Sequence[str]] | np.ndarray | None, ids: Sequence[str]) -> np.ndarray | None:
@@ -320,26 +327,32 @@ def link_table(
 class LinkModel:
     """The world's link state across ticks: call :meth:`step` once per tick, in tick order.
 
-    Holds the Gilbert–Elliott state of each directed in-range link. ``rng`` is the world's
-    generator (its draws depend only on the positions, so they are reproducible).
+    Holds the Gilbert–Elliott state of each directed in-range link, keyed by the pair of agent
+    ids (each id gets a number the first time it is seen, never reused), so agents may join and
+    leave between ticks. ``rng`` is the world's generator (its draws depend only on the
+    positions and the agent set, so they are reproducible).
     """
 
-    def __init__(self, radio: Radio, ids: Sequence[str], dt: float, rng: np.random.Generator) -> None:
+    def __init__(self, radio: Radio, dt: float, rng: np.random.Generator) -> None:
         self.radio = radio
-        self.ids = tuple(ids)
         self.dt = float(dt)
         self.rng = rng
         self._ge = _loss_model(radio.loss) == "gilbert_elliott"
-        self._codes = np.empty(0, dtype=np.int64)  # in-range pairs of the last tick, as i * N + j
+        self._number: dict[str, int] = {}
+        self._codes = np.empty(0, dtype=np.int64)  # in-range pairs of the last tick, (i << 32) | j
         self._bad = np.empty(0, dtype=bool)
 
-    def step(self, tick: int, positions: np.ndarray) -> LinkTable:
-        """Advance the link state to ``tick`` and return its link table (true positions (N, 2))."""
+    def step(self, tick: int, ids: Sequence[str], positions: np.ndarray) -> LinkTable:
+        """Advance the link state to ``tick`` and return its link table for the agents ``ids``
+        at their true positions (N, 2)."""
+        ids = tuple(ids)
         pairs = in_range_pairs(positions, self.radio.range)
         bad = None
         if self._ge:
-            n = len(self.ids)
-            codes = pairs[:, 0] * n + pairs[:, 1]
+            for agent in ids:
+                self._number.setdefault(agent, len(self._number))
+            number = np.array([self._number[a] for a in ids], dtype=np.int64)
+            codes = (number[pairs[:, 0]] << 32) | number[pairs[:, 1]]
             position = np.searchsorted(self._codes, codes)
             known = position < len(self._codes)
             known[known] = self._codes[position[known]] == codes[known]
@@ -354,5 +367,5 @@ class LinkModel:
             )
             order = np.argsort(codes, kind="stable")
             self._codes, self._bad = codes[order], bad[order]
-        labels = partition_labels(self.radio.partitions, self.ids, tick, self.dt)
-        return link_table(positions, self.ids, self.radio, bad=bad, labels=labels, pairs=pairs)
+        labels = partition_labels(self.radio.partitions, ids, tick, self.dt)
+        return link_table(positions, ids, self.radio, bad=bad, labels=labels, pairs=pairs)

@@ -14,6 +14,8 @@ Everything a run publishes lives under ``swarm/<run>/``::
     swarm/<run>/links/<agent>        one agent's row of the link table (world)     control plane
     swarm/<run>/stats/<process>      a process's final publish counters           control plane
     swarm/<run>/control/<verb>       stop (recorder finishes), crashed, stalled  control plane
+    swarm/<run>/join/<agent>         an agent joins at run time (world)          control plane
+    swarm/<run>/leave/<agent>        an agent leaves (world)                      control plane
     swarm/<run>/alive/<process>      liveliness tokens                            (not recorded)
     swarm/<run>/ack/recorder         the recorder's queryable: a flush barrier     (not recorded)
     swarm/<run>/viz/...              visualization (Foxglove schemas)              control plane
@@ -28,8 +30,6 @@ SENSE = "sense"
 DONE = "done"
 RADIO = "radio"
 CHANNEL = "channel"
-#: Former name of :data:`CHANNEL` (receiver-side channel decisions), kept for callers.
-DROP = CHANNEL
 HELLO = "hello"
 STATE = "state"
 TRUTH = "truth"
@@ -39,9 +39,8 @@ CONTROL = "control"
 ALIVE = "alive"
 ACK = "ack"
 VIZ = "viz"
-
-#: Kinds carried on the radio plane: the only ones that pass the channel model.
-RADIO_PLANE = frozenset({RADIO})
+JOIN = "join"
+LEAVE = "leave"
 
 _VALID = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
 

@@ -1,4 +1,4 @@
-"""Lockstep simulated time: seeds, the radio inbox and the agent side of the tick protocol.
+"""Lockstep simulated time: seeds, the radio inbox, the step contract and the agent side of the tick protocol.
 
 The protocol (design notes, "Time and determinism"): every agent's ``Done(k-1)`` lists what
 it transmitted (seq, dst); the world announces tick k after sending each receiver with
@@ -10,17 +10,23 @@ is due in canonical order (deliver tick, src, seq, copy), and answers ``Done(k)`
 travels on ``radio/<src>/<dst>`` and reaches only its addressee (and the recorder).
 Arrival order on the wire never reaches a computation, and neither does the wall clock (it only
 bounds how long a process waits before it gives up).
+
+:class:`AgentCore` is that protocol as a state machine over a transport (:class:`bus.transport.Transport`):
+``take`` files an inbound message, ``poll`` runs every step that is ready. :func:`run_agent`
+drives it from a Zenoh session's inbox (one process per agent); :mod:`bus.inproc` drives many in
+one process. Both give the same messages, hence the same recording.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 import queue
 import signal
 import sys
 import threading
 from collections.abc import Callable, Mapping, Sequence
-from typing import Protocol
+from typing import Any, Protocol
 
 import msgspec
 import numpy as np
@@ -33,10 +39,11 @@ from bus.messages import (
     Hello,
     Links,
     Radio,
-    RadioBody,
     Sense,
+    Spawn,
     State,
     Stats,
+    decode_body,
 )
 
 def stable_hash(name: str) -> int:
@@ -66,6 +73,12 @@ class RadioInbox:
         """File one transmission as it comes off the wire (any order; own ones are ignored)."""
         if message.src != self.me and message.dst in ("*", self.me):
             self._waiting[(message.src, message.seq)] = message
+
+    def forget_before(self, tick: int) -> None:
+        """Drop waiting transmissions sent before ``tick`` that no row named (a broadcast this
+        receiver was out of range of: the world never asks it to decide those)."""
+        if self._waiting:
+            self._waiting = {k: m for k, m in self._waiting.items() if m.tick >= tick}
 
     def missing(self, wanted: Sequence[tuple[str, int]]) -> int:
         """How many of the ``wanted`` transmissions ``(src, seq)`` have not arrived yet."""
@@ -111,23 +124,207 @@ class RadioInbox:
         return [h[4] for h in ready]
 
 
-class StepResult(msgspec.Struct):
-    """What an agent's behaviour returns for one tick."""
+class SpawnRequest(msgspec.Struct, frozen=True):
+    """A new agent a step asks for: its ``kind`` (``"beacon"`` | ``"robot"``), its scenario
+    table ``spec`` (as in ``[[beacons]]`` / ``[[robots]]``, without ``id``: the runtime names it
+    ``<me>.<n>``), and ``here``: placed at this agent's TRUE position (a robot dropping a
+    beacon where it really is) instead of the position in ``spec``."""
 
-    command: tuple[float, float] | None = None
-    #: Transmissions ``(dst, body)``; ``dst`` is ``"*"`` or an agent id.
-    transmit: list[tuple[str, RadioBody]] = []
+    kind: str
+    spec: dict[str, Any]
+    here: bool = False
+
+
+class StepResult(msgspec.Struct):
+    """What a behaviour returns for one tick (the open step contract).
+
+    ``actuation``: interpreted by the agent's body model (:mod:`agents.world.bodies`) until the
+    next tick — wheel speeds ``(w_right, w_left)`` for a unicycle, ``(vx, vy)`` for a holonomic
+    point, ignored by a static body; None stands still. ``transmit``: radio messages
+    ``(dst, body)``, ``dst`` ``"*"`` (broadcast) or an agent id. ``state``: published on
+    ``state/<me>``. ``wake``: a later tick at which to be woken even if nothing arrives (a
+    timer; ignored unless > the current tick). ``spawn``: agents to start (they join at the
+    next tick). ``leave``: this agent is finished and leaves after this tick.
+    """
+
+    actuation: tuple[float, ...] | None = None
+    transmit: list[tuple[str, Any]] = []
     state: State | None = None
+    wake: int | None = None
+    spawn: list[SpawnRequest] = []
+    leave: bool = False
 
 
 class Behaviour(Protocol):
-    """The science side of an agent process: one call per tick, no I/O."""
+    """The science side of an agent: one call per tick it is woken for, no I/O.
 
-    kind: str
-    #: Robots are woken by their sense reading each tick; others by their ``links`` row.
-    needs_sense: bool
+    ``sense`` is its sensor reading (None for an agent without sensors), ``received`` the radio
+    messages delivered to it at this tick, in canonical order, bodies decoded.
+    """
 
     def step(self, tick: int, sim_ns: int, sense: Sense | None, received: list[Radio]) -> StepResult: ...
+
+
+class AgentCore:
+    """The agent side of the lockstep protocol, as a state machine (no threads, no waiting).
+
+    ``me`` is woken by its sense reading if ``sensed`` (it has sensors), else by its ``links``
+    row. Feed every inbound sample to :meth:`take`; :meth:`poll` then runs each tick that is
+    complete. ``finished`` is set once the world released the agent (``control/end`` after the
+    final tick, or ``leave/<me>``). Nothing here looks at a clock.
+    """
+
+    def __init__(self, transport: Any, me: str, behaviour: Behaviour, run_seed: int, *, sensed: bool,
+                 kind: str, behaviour_name: str = "", join_ns: int = 0) -> None:
+        self.transport = transport
+        self.me = me
+        self.behaviour = behaviour
+        self.run_seed = int(run_seed)
+        self.sensed = sensed
+        self.kind = kind
+        self.behaviour_name = behaviour_name
+        self.inbox = RadioInbox(me)
+        self.senses: dict[int, Sense] = {}
+        self.rows: dict[int, Links] = {}
+        self.seq = -1
+        self.tick = 0
+        self.last_ns = join_ns
+        self.spawned = 0
+        self.final_done = False  # answered the final tick or said it leaves: waiting for release
+        self.finished = False
+        self.undecodable = 0  # delivered radio bodies no registered body type matches
+        self._sense_key = transport.key(keys.SENSE, me)
+        self._links_key = transport.key(keys.LINKS, me)
+        self._end_key = transport.key(keys.CONTROL, "end")
+        self._leave_key = transport.key(keys.LEAVE, me)
+
+    def subscriptions(self) -> list[str]:
+        """Key expressions this agent listens on (radio: every broadcast and its unicasts)."""
+        wanted = [self._end_key, self._leave_key, self._links_key]
+        if self.sensed:
+            wanted.append(self._sense_key)
+        return wanted + keys.radio_to(self.transport.run, self.me)
+
+    def start(self) -> None:
+        """Subscribe, say ``hello`` (the world starts ticking for this agent only after it)."""
+        for expression in self.subscriptions():
+            self.transport.subscribe(expression)
+        self.transport.publish(
+            keys.HELLO, self.me,
+            Hello(sim_ns=self.last_ns, id=self.me, kind=self.kind, pid=os.getpid(), behaviour=self.behaviour_name),  # type: ignore[arg-type]
+        )
+        self.transport.declare_alive(self.me)
+
+    # ------------------------------------------------------------------ inbound
+
+    def take(self, key: str, payload: bytes) -> None:
+        """File one inbound sample (any order); malformed ones are counted by the transport."""
+        t = self.transport
+        if key == self._sense_key:
+            s = t.decode(payload, Sense, key)
+            if s is not None and s.tick >= self.tick:
+                self.senses[s.tick] = s
+        elif key == self._links_key:
+            row = t.decode(payload, Links, key)
+            if row is not None and row.tick >= self.tick:
+                self.rows[row.tick] = row
+                for k, p in t.fetch_radio(row.messages):
+                    self.take(k, p)
+        elif key == self._end_key or key == self._leave_key:
+            if self.final_done:
+                self.finished = True
+            elif key == self._leave_key:
+                # A leave not asked for would be a world bug; keep to the protocol and ignore it.
+                pass
+        else:
+            message = t.decode(payload, Radio, key)
+            if message is not None:
+                self.inbox.add(message)
+
+    # ------------------------------------------------------------------ ticks
+
+    def _wake(self) -> tuple[int, Sense | None, bool, int, bool] | None:
+        """The earliest complete tick: ``(tick, sense, with_row, sim_ns, final)``, or None."""
+        if self.sensed:
+            if not self.senses:
+                return None
+            tick = min(self.senses)
+            sense = self.senses[tick]
+            with_row, sim_ns, final = sense.row, sense.sim_ns, sense.final
+        else:
+            if not self.rows:
+                return None
+            tick = min(self.rows)
+            sense, with_row, sim_ns, final = None, True, self.rows[tick].sim_ns, self.rows[tick].final
+        if with_row and (tick not in self.rows or self.inbox.missing(self.rows[tick].messages)):
+            return None
+        return tick, sense, with_row, sim_ns, final
+
+    def poll(self) -> bool:
+        """Run every tick that is complete; True if one ran."""
+        ran = False
+        while not self.final_done:
+            wake = self._wake()
+            if wake is None:
+                break
+            self._step(*wake)
+            ran = True
+        return ran
+
+    def _decide(self, src: str, dst: str, seq: int, link: Link) -> Decision:
+        return channel.decide(self.run_seed, src, dst, seq, link)
+
+    def _received(self, tick: int) -> list[Radio]:
+        out = []
+        for message in self.inbox.due(tick):
+            try:
+                body = decode_body(message.body)
+            except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+                self.undecodable += 1
+                self.transport.malformed += 1
+                print(f"[{self.me}] undecodable radio body from {message.src}: {exc}", file=sys.stderr, flush=True)
+                continue
+            out.append(msgspec.structs.replace(message, body=body))
+        return out
+
+    def _step(self, tick: int, sense: Sense | None, with_row: bool, sim_ns: int, final: bool) -> None:
+        t, me = self.transport, self.me
+        self.senses.pop(tick, None)
+        self.tick = tick
+        row = self.rows.pop(tick, None) if with_row else None
+        if row is not None:
+            delivered, dropped = self.inbox.decide(tick, row.messages, row.links, self._decide)
+            if delivered or dropped:
+                t.publish(keys.CHANNEL, me, ChannelReport(sim_ns=sim_ns, tick=tick, receiver=me, delivered=delivered, dropped=dropped))
+        self.inbox.forget_before(tick)
+        result = self.behaviour.step(tick, sim_ns, sense, self._received(tick))
+        sent: list[tuple[int, str]] = []
+        for dst, body in result.transmit:
+            self.seq += 1
+            t.publish_key(keys.radio(t.run, me, dst), Radio(sim_ns=sim_ns, src=me, seq=self.seq, tick=tick, dst=dst, body=body))
+            sent.append((self.seq, dst))
+        if result.state is not None:
+            t.publish(keys.STATE, me, result.state)
+        spawn = []
+        for request in result.spawn:
+            self.spawned += 1
+            spawn.append(Spawn(id=f"{me}.{self.spawned}", kind=request.kind, spec=dict(request.spec), here=request.here))  # type: ignore[arg-type]
+        due = self.inbox.next_due(tick)
+        timer = result.wake if result.wake is not None and result.wake > tick else None
+        wake = min((w for w in (due, timer) if w is not None), default=None)
+        actuation = None if result.actuation is None else tuple(float(a) for a in result.actuation)
+        t.publish(keys.DONE, me, Done(sim_ns=sim_ns, tick=tick, agent=me, actuation=actuation, sent=sent,
+                                      wake=wake, spawn=spawn, leave=bool(result.leave) and not final))
+        self.last_ns = sim_ns
+        self.tick = tick + 1
+        if final or result.leave:
+            # Stay until the world releases us (``control/end`` / ``leave/<me>``): leaving at once
+            # ends this agent's liveliness token, and that end can reach the world before its
+            # Done does (seen with 1000 agents) — recorded as a crash.
+            self.final_done = True
+
+    def stats(self) -> Stats:
+        return Stats(sim_ns=self.last_ns, process=self.me, published=self.transport.published(), malformed=self.transport.malformed)
 
 
 class _Stop(Exception):
@@ -140,161 +337,65 @@ def install_stop_signals(flag: threading.Event) -> None:
     signal.signal(signal.SIGTERM, lambda *_: flag.set())
 
 
-def run_agent(bus, me: str, behaviour: Behaviour, run_seed: int, stop: threading.Event | None = None) -> str:
-    """Run agent ``me`` on ``bus`` (a :class:`bus.session.Bus`) until the final tick.
+def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None) -> str:
+    """Drive ``core`` from ``bus`` (a :class:`bus.session.Bus`) until the world releases it.
 
-    An agent handles exactly the ticks it is woken for: a robot by its sense reading (every
-    tick), a beacon by its ``links`` row (whenever it has messages to decide, a delayed one
-    falls due, and at the first and last tick). Nobody but the launcher and the recorder
-    follows the ``clock``. Returns why it ended: ``"final"``,
-    ``"stopped"`` (SIGTERM / ``stop``) or ``"world gone"``. Publishes ``stats/<me>`` before
-    returning in every case.
+    Returns why it ended: ``"final"`` (released), ``"stopped"`` (SIGTERM / ``stop``) or
+    ``"world gone"``. Publishes ``stats/<me>`` and waits for the recorder's flush barrier
+    before returning in every case.
     """
     stop = stop or threading.Event()
     world_gone = threading.Event()
-    sense_key = bus.key(keys.SENSE, me)
-    links_key = bus.key(keys.LINKS, me)
-    end_key = bus.key(keys.CONTROL, "end")
-    released = threading.Event()
-    bus.subscribe(end_key)
-    bus.subscribe(links_key)
-    if behaviour.needs_sense:
-        bus.subscribe(sense_key)
-    for expression in keys.radio_to(bus.run, me):
-        bus.subscribe(expression)
 
     def on_alive(process: str, alive: bool) -> None:
         if process == "world" and not alive:
             world_gone.set()
 
     bus.watch_alive(on_alive, "world")
-    import os
-
-    bus.publish(keys.HELLO, me, Hello(sim_ns=0, id=me, kind=behaviour.kind, pid=os.getpid()))  # type: ignore[arg-type]
-    bus.declare_alive(me)
-
-    inbox = RadioInbox(me)
-    senses: dict[int, Sense] = {}
-    rows: dict[int, Links] = {}
-    seq = -1
-    tick = 0
+    core.start()
     reason = "final"
-    last_ns = 0
-
-    def take(key: str, payload: bytes) -> None:
-        _, kind, _ = keys.split(key)
-        if kind == keys.RADIO:
-            message = bus.decode(payload, Radio, key)
-            if message is not None:
-                inbox.add(message)
-        elif key == sense_key:
-            s = bus.decode(payload, Sense, key)
-            if s is not None and s.tick >= tick:
-                senses[s.tick] = s
-        elif key == links_key:
-            row = bus.decode(payload, Links, key)
-            if row is not None and row.tick >= tick:
-                rows[row.tick] = row
-        elif key == end_key:
-            released.set()
-
-    def pump(until: Callable[[], bool]) -> None:
-        """Take inbound messages until ``until()`` holds (raises :class:`_Stop` when told to stop)."""
+    try:
         # A beacon may sleep for the whole run: only the world's liveliness (and SIGTERM) end a
         # wait, never a wall-clock timeout.
-        while not until():
+        while not core.finished:
             if stop.is_set():
                 raise _Stop("stopped")
-            if world_gone.is_set() and not senses and not rows:
+            if world_gone.is_set() and (core.final_done or not (core.senses or core.rows)):
+                if core.final_done:
+                    break
                 raise _Stop("world gone")
             try:
-                take(*bus.inbox.get(timeout=0.2))
+                core.take(*bus.inbox.get(timeout=0.1 if core.final_done else 0.2))
             except queue.Empty:
-                pass
-            while True:  # drain without blocking before checking again
+                continue
+            while True:  # drain without blocking before stepping
                 try:
-                    take(*bus.inbox.get_nowait())
+                    core.take(*bus.inbox.get_nowait())
                 except queue.Empty:
                     break
-
-    def decide(src: str, dst: str, q: int, link: Link) -> Decision:
-        return channel.decide(run_seed, src, dst, q, link)
-
-    try:
-        while True:
-            # The tick's wake-up: a robot's sense reading (every tick), a beacon's links row.
-            if behaviour.needs_sense:
-                pump(lambda: bool(senses))
-                tick = min(senses)
-                sense: Sense | None = senses.pop(tick)
-                with_row, sim_ns, final = sense.row, sense.sim_ns, sense.final
-            else:
-                pump(lambda: bool(rows))
-                tick = min(rows)
-                sense, with_row, sim_ns, final = None, True, rows[tick].sim_ns, rows[tick].final
-            pump(lambda: not with_row or (tick in rows and inbox.missing(rows[tick].messages) == 0))
-            row = rows.pop(tick, None)
-            if row is not None:
-                delivered, dropped = inbox.decide(tick, row.messages, row.links, decide)
-                if delivered or dropped:
-                    bus.publish(
-                        keys.CHANNEL,
-                        me,
-                        ChannelReport(sim_ns=sim_ns, tick=tick, receiver=me, delivered=delivered, dropped=dropped),
-                    )
-            result = behaviour.step(tick, sim_ns, sense, inbox.due(tick))
-            sent: list[tuple[int, str]] = []
-            for dst, body in result.transmit:
-                seq += 1
-                bus.publish_key(keys.radio(bus.run, me, dst), Radio(sim_ns=sim_ns, src=me, seq=seq, tick=tick, dst=dst, body=body))
-                sent.append((seq, dst))
-            if result.state is not None:
-                bus.publish(keys.STATE, me, result.state)
-            bus.publish(
-                keys.DONE,
-                me,
-                Done(
-                    sim_ns=sim_ns,
-                    tick=tick,
-                    agent=me,
-                    high_water=seq,
-                    command=result.command,
-                    sent=sent,
-                    wake=inbox.next_due(tick),
-                ),
-            )
-            last_ns = sim_ns
-            tick += 1
-            if final:
-                # Stay until the world releases us (``control/end``, or it is gone): leaving at
-                # once ends this agent's liveliness token, and that end can reach the world
-                # before its Done does (seen with 1000 agents) — recorded as a crash.
-                while not (released.is_set() or world_gone.is_set() or stop.is_set()):
-                    try:
-                        take(*bus.inbox.get(timeout=0.1))
-                    except queue.Empty:
-                        pass
-                break
+            core.poll()
     except _Stop as exc:
         reason = str(exc)
     finally:
-        bus.publish(keys.STATS, me, Stats(sim_ns=last_ns, process=me, published=bus.published(), malformed=bus.malformed))
+        bus.publish(keys.STATS, core.me, core.stats())
         bus.flush_to_recorder()
     if reason != "final":
-        print(f"[{me}] ended at tick {tick}: {reason}", file=sys.stderr, flush=True)
+        print(f"[{core.me}] ended at tick {core.tick}: {reason}", file=sys.stderr, flush=True)
     return reason
 
 
-def serve(connect: str, run: str, me: str, behaviour: Behaviour, run_seed: int) -> str:
-    """Body of one agent process: open a session to ``connect``, run ``behaviour`` as ``me``
-    until the final tick (or SIGTERM), and close everything. Returns :func:`run_agent`'s reason."""
+def serve(connect: str, run: str, core_factory: Callable[[Any], AgentCore]) -> str:
+    """Body of one agent process: open a session to ``connect``, build the agent's core on it
+    (``core_factory(bus)``), run it until released (or SIGTERM), close everything."""
     from bus import session
 
     stop = threading.Event()
     install_stop_signals(stop)
     with session.client(connect) as zs:
-        bus = session.Bus(zs, run, me)
+        bus = session.Bus(zs, run, "agent")
         try:
-            return run_agent(bus, me, behaviour, run_seed, stop)
+            core = core_factory(bus)
+            bus.process = core.me
+            return run_agent(bus, core, stop)
         finally:
             bus.close()

@@ -4,22 +4,28 @@ Every message carries ``sim_ns``, the simulated time in nanoseconds (the recorde
 ``log_time``). Fields that differ between identical runs (``pid``) use the names of
 :data:`bus.codec.VOLATILE_FIELDS` so the recording digest leaves them out.
 
-The lockstep protocol these messages carry (see :mod:`bus.lockstep`):
+The lockstep protocol these messages carry (see :mod:`bus.lockstep` and :mod:`agents.world.clock`):
 
-- world, tick k: ``sense/<agent>``, ``links/<agent>``, ``truth/<robot>``, then ``Tick(k)`` on
-  ``clock`` with every sender's radio high-water mark (highest seq reported in ``done``) and
-  the agents expected to handle the tick;
-- expected agent, tick k: waits for its sense + the tick + its links row (if listed) and for
-  every radio message the row names; decides each one with the channel model
-  (``channel/<agent>``), works, publishes ``state/<agent>`` and replies ``Done(k)`` with its
-  commands and what it sent; an agent not expected skips the tick (see :mod:`bus.lockstep`);
-- the last tick has ``final = True``: agents publish ``stats/<agent>`` and exit; the world
-  publishes its own stats; the launcher publishes its stats and ``control/stop``.
+- world, tick k: ``join/<agent>`` for agents joining at k (the tick is announced only once they
+  said ``hello``), ``links/<agent>``, ``sense/<agent>``, ``truth/<agent>``, then ``Tick(k)`` on
+  ``clock`` naming the agents expected to handle the tick;
+- expected agent, tick k: waits for its wake-up (its sense reading if it has sensors, else its
+  ``links`` row) and, if a row comes, for every radio message the row names; decides each one
+  with the channel model (``channel/<agent>``), steps its behaviour, publishes ``state/<agent>``
+  and replies ``Done(k)`` with its actuation, what it sent, when it wants to be woken, the
+  agents it spawns and whether it leaves; an agent not expected skips the tick;
+- a leaving agent gets ``leave/<agent>`` and exits; the last tick has ``final = True``: after
+  every final ``Done`` the world publishes ``control/end``, agents publish ``stats/<agent>``
+  and exit; the launcher publishes its stats and ``control/stop``.
+
+Radio bodies are open: a behaviour declares the bodies it sends (:func:`register_body`), and
+``Radio.body`` is decoded against every registered body (:func:`decode_body`).
 """
 
 from __future__ import annotations
 
-from typing import Literal
+import functools
+from typing import Any, Literal
 
 import msgspec
 
@@ -36,23 +42,22 @@ class Hello(msgspec.Struct, frozen=True):
     id: str
     kind: ProcessKind
     pid: int
+    #: The agent's behaviour (its scenario ``behaviour.kind``); empty for other processes.
+    behaviour: str = ""
 
 
 class Tick(msgspec.Struct, frozen=True):
     """``clock``: the world announces tick ``tick``; sense and links for it are already out.
 
-    ``high_water`` maps every sender that has transmitted on the radio to its highest seq
-    (as reported in its ``Done`` of the previous tick): before handling this tick an agent
-    (informational: what each agent must wait for is in its ``links`` row). ``expected`` lists
-    the agents that handle this tick and answer ``Done`` (sorted): every robot, and a beacon
-    only when it has something to do (messages to decide, a delayed message falling due, the
-    first and last tick); the others skip it. ``rows`` lists the agents sent a ``links`` row.
-    ``final`` marks the last tick of the run (every agent is expected; they stop after it).
+    ``expected`` lists the agents that handle this tick and answer ``Done`` (sorted): every
+    agent woken each tick (robots), and another only when it has something to do (messages to
+    decide, a delayed message or its own timer falling due, its first tick, the last tick); the
+    others skip it. ``rows`` lists the agents sent a ``links`` row. ``final`` marks the last
+    tick of the run (every agent is expected; they stop after it).
     """
 
     sim_ns: int
     tick: int
-    high_water: dict[str, int]
     expected: list[str]
     rows: list[str] = []
     final: bool = False
@@ -68,10 +73,12 @@ class Bearing(msgspec.Struct, frozen=True, array_like=True):
 class Sense(msgspec.Struct, frozen=True):
     """``sense/<agent>``: the world's sensor readings for one agent at one tick.
 
-    Robots get odometry ``(v, omega)`` (m/s, rad/s) with noise and bearings, with noise, to
-    the beacons in sensor range and field of view, sorted by beacon id. Beacons get no readings.
-    The reading is the robot's wake-up for the tick: ``row`` tells whether a ``links`` row comes
-    with it, ``final`` marks the last tick.
+    Filled by the sensor models the agent's behaviour needs (:mod:`agents.world.sensors`):
+    ``odometry`` ``(v, omega)`` (m/s, rad/s) with noise; ``bearings``, with noise, to the
+    beacons in sensor range and field of view, sorted by beacon id; ``pose`` the true pose
+    ``[x, y, theta]`` (a perfect positioning sensor); ``readings`` whatever a plug-in sensor
+    model reports, by its name. For an agent with sensors the reading is its wake-up for the
+    tick: ``row`` tells whether a ``links`` row comes with it, ``final`` marks the last tick.
     """
 
     sim_ns: int
@@ -79,6 +86,8 @@ class Sense(msgspec.Struct, frozen=True):
     agent: str
     odometry: tuple[float, float] | None = None
     bearings: list[Bearing] = []
+    pose: tuple[float, float, float] | None = None
+    readings: dict[str, Any] = {}
     row: bool = False
     final: bool = False
 
@@ -103,7 +112,10 @@ class Links(msgspec.Struct, frozen=True):
 
 
 class Truth(msgspec.Struct, frozen=True):
-    """``truth/<robot>``: ground-truth pose ``[x, y, theta]`` (m, m, rad) of one robot."""
+    """``truth/<agent>``: ground-truth pose ``[x, y, theta]`` (m, m, rad) of one agent.
+
+    Published every tick for a moving body, once (at its first tick) for a static one.
+    """
 
     sim_ns: int
     tick: int
@@ -111,22 +123,62 @@ class Truth(msgspec.Struct, frozen=True):
     pose: tuple[float, float, float]
 
 
+class Spawn(msgspec.Struct, frozen=True):
+    """A new agent requested in a ``Done``: ``id`` (``<parent>.<n>``, n counting from 1),
+    ``kind`` (``"beacon"`` or ``"robot"``), ``spec`` its scenario table (as in ``[[beacons]]``
+    / ``[[robots]]``, without ``id``); ``here``: its true position is the parent's true
+    position (a robot dropping a beacon), not the one in ``spec``."""
+
+    id: str
+    kind: Literal["beacon", "robot"]
+    spec: dict[str, Any]
+    here: bool = False
+
+
 class Done(msgspec.Struct, frozen=True):
     """``done/<agent>``: the agent finished tick ``tick``.
 
-    ``command`` is a robot's wheel speeds ``[w_right, w_left]`` (rad/s) for the next tick
-    (``None`` for a beacon); ``high_water`` is the highest radio seq it has sent (-1: none);
-    ``sent`` lists this tick's transmissions as ``[seq, dst]``; ``wake`` is the next tick at
-    which a delayed message falls due for it (``None``: none held).
+    ``actuation`` is what its body model executes until the next tick (wheel speeds
+    ``[w_right, w_left]`` in rad/s for a unicycle, a velocity ``[vx, vy]`` in m/s for a
+    holonomic point; ``None``: stand still); ``sent`` lists this tick's transmissions as
+    ``[seq, dst]``; ``wake`` is the next tick at which it wants to be woken — its own timer or a
+    delayed message falling due (``None``: neither); ``spawn`` the agents it starts, joining at
+    the next tick; ``leave`` that it is finished (it leaves after this tick).
     """
 
     sim_ns: int
     tick: int
     agent: str
-    high_water: int
-    command: tuple[float, float] | None = None
+    actuation: tuple[float, ...] | None = None
     sent: list[tuple[int, str]] = []
     wake: int | None = None
+    spawn: list[Spawn] = []
+    leave: bool = False
+
+
+class Join(msgspec.Struct, frozen=True):
+    """``join/<agent>``: an agent joins the run at tick ``tick`` (the world; the launcher starts
+    its process on it). ``parent`` spawned it; ``spec`` is its scenario table (with ``id``),
+    ``pose`` its true pose ``[x, y, theta]`` at the join."""
+
+    sim_ns: int
+    tick: int
+    id: str
+    kind: Literal["beacon", "robot"]
+    behaviour: str
+    parent: str
+    spec: dict[str, Any]
+    pose: tuple[float, float, float]
+
+
+class Leave(msgspec.Struct, frozen=True):
+    """``leave/<agent>``: the agent has left after tick ``tick`` (``reason``: ``"done"``, it said
+    so; the agent process exits on it)."""
+
+    sim_ns: int
+    tick: int
+    id: str
+    reason: str = "done"
 
 
 class State(msgspec.Struct, frozen=True):
@@ -160,7 +212,45 @@ class PositionReply(msgspec.Struct, frozen=True, tag="position_reply"):
     variance: float
 
 
-RadioBody = PositionRequest | PositionReply
+_BODIES: dict[str, type[msgspec.Struct]] = {}
+
+
+def register_body(body: type[msgspec.Struct]) -> type[msgspec.Struct]:
+    """Make ``body`` (a Struct with a ``tag``) a radio body every agent can decode; returns it.
+
+    Raises ``ValueError`` if another body already has the tag.
+    """
+    tag = body.__struct_config__.tag
+    if not isinstance(tag, str) or body.__struct_config__.tag_field != "type":
+        raise ValueError(f"radio body {body.__name__} needs a string tag (msgspec.Struct, tag=...)")
+    known = _BODIES.get(tag)
+    if known is not None and known is not body:
+        if (known.__module__, known.__qualname__) != (body.__module__, body.__qualname__):
+            raise ValueError(f"radio body tag {tag!r} of {body.__qualname__} is taken by {known.__qualname__}")
+    _BODIES[tag] = body
+    _body_decoder.cache_clear()
+    return body
+
+
+def body_types() -> tuple[type[msgspec.Struct], ...]:
+    """Every registered radio body, by tag."""
+    return tuple(_BODIES[tag] for tag in sorted(_BODIES))
+
+
+@functools.cache
+def _body_decoder() -> msgspec.json.Decoder:
+    bodies = body_types()
+    union: Any = bodies[0] if len(bodies) == 1 else functools.reduce(lambda a, b: a | b, bodies)
+    return msgspec.json.Decoder(union)
+
+
+def decode_body(raw: msgspec.Raw | bytes) -> msgspec.Struct:
+    """The registered body in ``raw``; raises ``msgspec.DecodeError`` / ``ValidationError``."""
+    return _body_decoder().decode(raw)
+
+
+register_body(PositionRequest)
+register_body(PositionReply)
 
 
 class Radio(msgspec.Struct, frozen=True):
@@ -168,7 +258,9 @@ class Radio(msgspec.Struct, frozen=True):
     ``tick`` with the sender's ``seq`` (one counter per sender).
 
     ``dst`` is ``"*"`` (broadcast) or one agent id. Zenoh carries it reliably to the addressees;
-    whether each receives it is the channel model's decision, taken at the receiver.
+    whether each receives it is the channel model's decision, taken at the receiver. ``body``
+    is any registered radio body (a Struct when sent; raw JSON when received, until
+    :func:`decode_body`).
     """
 
     sim_ns: int
@@ -176,7 +268,7 @@ class Radio(msgspec.Struct, frozen=True):
     seq: int
     tick: int
     dst: str
-    body: RadioBody
+    body: msgspec.Raw
 
 
 class ChannelReport(msgspec.Struct, frozen=True):
@@ -210,7 +302,8 @@ class Control(msgspec.Struct, frozen=True):
 
     Verbs: ``stop`` (the recorder finishes), ``crashed`` (a process's liveliness token vanished
     before it finished; ``process`` names it, ``detail`` says how), ``stalled`` (the world gave
-    up waiting for an agent's ``done``), ``end`` (the world has taken every agent's final
+    up waiting for an agent's ``done`` or ``hello``), ``refused`` (the world refused an agent's
+    spawn request; ``detail`` says why), ``end`` (the world has taken every agent's final
     ``done``: agents may leave).
     """
 
@@ -232,6 +325,8 @@ _BY_KIND: dict[str, type[msgspec.Struct]] = {
     keys.CHANNEL: ChannelReport,
     keys.STATS: Stats,
     keys.CONTROL: Control,
+    keys.JOIN: Join,
+    keys.LEAVE: Leave,
 }
 
 

@@ -111,7 +111,8 @@ def client(connect: str) -> Iterator[zenoh.Session]:
 
 
 class Bus:
-    """One process's view of a run: counted, lossless publishers and queue-feeding subscribers.
+    """One process's view of a run over Zenoh (a :class:`bus.transport.Transport`): counted,
+    lossless publishers and queue-feeding subscribers.
 
     Every ``publish`` is counted per full key (:meth:`published` is what ``Stats`` reports).
     Subscriber callbacks only decode-free enqueue ``(key, payload bytes)``; the process's own
@@ -182,6 +183,11 @@ class Bus:
                 history=True,
             )
         )
+
+    def fetch_radio(self, wanted) -> list[tuple[str, bytes]]:
+        """Nothing held back: over Zenoh every radio sample reaches its subscribers (see
+        :meth:`bus.transport.Transport.fetch_radio`)."""
+        return []
 
     def flush_to_recorder(self, timeout: float = 10.0) -> bool:
         """Return once everything this process published before has reached the recorder.

@@ -12,7 +12,6 @@ SIGINT/SIGTERM: agents and world stop, the launcher publishes its ``Stats`` and
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import queue
@@ -28,8 +27,6 @@ import msgspec
 
 from bus import keys
 from agents import scenario as scn
-from launcher import scenarios
-from launcher.errors import UsageError
 
 #: Agents connecting at once (started, liveliness token not yet seen): the router's accept
 #: queue overflows when hundreds connect in one burst.
@@ -45,6 +42,9 @@ RECORDER_FINISH_S = 60.0
 #: (not seen again). The world process (~67 % of a core), not the router (launcher ~35 %),
 #: limits here. So extra routers, the way to span hosts, are opt-in (``execute(routers=n)``).
 DEFAULT_ROUTERS = 1
+#: The bodies of the world's and of every agent's process.
+WORLD_TARGET = "agents.world.process.main"
+AGENT_TARGET = "agents.agent.main"
 
 
 class RunResult(msgspec.Struct):
@@ -66,6 +66,10 @@ class RunResult(msgspec.Struct):
     startup: dict[str, float] = {}
     #: Routers of the run (1 with ``--connect``: the external one).
     routers: int = 1
+    #: Agents that joined at run time (spawned), included in ``agents``.
+    joined: int = 0
+    #: ``"processes"`` (one OS process per agent) or ``"inproc"`` (one process for the run).
+    transport: str = "processes"
 
 
 def run_id(s: scn.Scenario) -> str:
@@ -97,14 +101,15 @@ def _router(connect: str | None) -> Iterator[str]:
             yield endpoint
 
 
-def _metadata(s: scn.Scenario, run: str) -> dict[str, str]:
-    from importlib import metadata
+def metadata(s: scn.Scenario, run: str) -> dict[str, str]:
+    """The run's ``run`` metadata record: scenario facts, run id, package versions."""
+    from importlib import metadata as dist_metadata
 
     meta = dict(scn.describe(s))
     meta["run"] = run
     for dist in ("beaconswarm", "eclipse-zenoh", "numpy", "msgspec", "mcap"):
-        with contextlib.suppress(metadata.PackageNotFoundError):
-            meta[f"version.{dist}"] = metadata.version(dist)
+        with contextlib.suppress(dist_metadata.PackageNotFoundError):
+            meta[f"version.{dist}"] = dist_metadata.version(dist)
     return meta
 
 
@@ -146,6 +151,7 @@ def execute(
     from bus import messages, session
     from launcher.supervisor import Supervisor, context
 
+    s = scn.with_behaviours(s)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.is_file():
@@ -156,9 +162,7 @@ def execute(
         print("swarm: warning: recordings.recorder is not available; running without a recording", file=sys.stderr)
     ctx = context()  # the forkserver starts before any Zenoh session exists in this process
     supervisor = Supervisor(ctx)
-    beacons, robots = scn.agent_ids(s, "beacon"), scn.agent_ids(s, "robot")
-    agents = beacons + robots
-    beacon_set = set(beacons)
+    agents = scn.agent_ids(s)  # grows as agents join
     last_tick = scn.n_ticks(s)
     completed = -1
     stopped = "completed"
@@ -183,6 +187,8 @@ def execute(
         bus.watch_alive(on_alive)
         ticks: queue.SimpleQueue[bytes] = queue.SimpleQueue()
         bus.subscribe(bus.key(keys.CLOCK), lambda k, p: ticks.put(p))
+        joins: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        bus.subscribe(keys.wildcard(run, keys.JOIN), lambda k, p: joins.put(p))
 
         def await_alive(names: list[str], timeout: float = START_TIMEOUT_S) -> list[str]:
             deadline = time.monotonic() + timeout
@@ -216,7 +222,7 @@ def execute(
                     connect=endpoint,
                     run=run,
                     path=out,
-                    metadata=_metadata(s, run),
+                    metadata=metadata(s, run),
                     attachments={"scenario.toml": scn.to_toml_bytes(s)},
                 )
                 if await_alive(["recorder"]):
@@ -227,7 +233,7 @@ def execute(
             if stall_s is not None:
                 world_kwargs["stall_s"] = stall_s
             phases["recorder"] = time.monotonic() - t0 - phases["routers"]
-            supervisor.start("world", "agents.world.main", **world_kwargs)
+            supervisor.start("world", WORLD_TARGET, **world_kwargs)
             if await_alive(["world"]):
                 raise RuntimeError("the world process did not come up")
             phases["world"] = time.monotonic() - t0 - phases["routers"] - phases["recorder"]
@@ -243,9 +249,7 @@ def execute(
                     break
                 for _ in range(min(len(pending), BATCH - (len(started) - up))):
                     agent = pending.pop(0)
-                    target = "agents.beacon.main" if agent in beacon_set else "agents.robot.main"
-                    field = "beacon_id" if agent in beacon_set else "robot_id"
-                    supervisor.start(agent, target, connect=router_of[agent], run=run, s=s, **{field: agent})
+                    supervisor.start(agent, AGENT_TARGET, connect=router_of[agent], run=run, s=s, agent=agent)
                     started.append(agent)
                 time.sleep(0.005)
             with lock:
@@ -258,9 +262,20 @@ def execute(
             if on_started is not None:
                 on_started({name: p.pid or 0 for name, p in supervisor.processes.items()})
 
-            # The world runs the clock; follow its ticks and the children's health.
+            # The world runs the clock; follow its ticks, start the agents that join, watch the children.
             tick_type = messages.Tick
             while True:
+                while True:
+                    try:
+                        payload = joins.get_nowait()
+                    except queue.Empty:
+                        break
+                    join = bus.decode(payload, messages.Join, "join")
+                    if join is not None and join.id not in supervisor.processes:
+                        # The world waits for its hello before the tick it joins at.
+                        where = endpoints[len(agents) % len(endpoints)]
+                        supervisor.start(join.id, AGENT_TARGET, connect=where, run=run, s=s, agent=join.id, join=join)
+                        agents.append(join.id)
                 try:
                     payload = ticks.get(timeout=0.1)
                 except queue.Empty:
@@ -313,6 +328,7 @@ def execute(
         path=str(out),
         run=run,
         agents=len(agents),
+        joined=len(agents) - len(scn.agent_ids(s)),
         ticks=last_tick,
         completed_ticks=completed,
         alive_s=alive_s,
@@ -333,99 +349,3 @@ def _report_failure(bus, name: str, code: int) -> None:
     how = f"killed by signal {-code}" if code < 0 else f"exit code {code}"
     print(f"swarm: {name} crashed ({how})", file=sys.stderr, flush=True)
     bus.publish(keys.CONTROL, "exited", messages.Control(sim_ns=0, verb="exited", process=name, detail=how))
-
-
-# ---------------------------------------------------------------------- CLI handlers
-
-
-class _Progress:
-    """Ticks done, on stderr: a rewritten line on a terminal, a line per 10 % otherwise."""
-
-    def __init__(self) -> None:
-        self.tty = sys.stderr.isatty()
-        self.shown = -1
-
-    def __call__(self, tick: int, last: int) -> None:
-        percent = 100 * tick // max(last, 1)
-        if self.tty:
-            print(f"\rtick {tick}/{last} ({percent}%)", end="", file=sys.stderr, flush=True)
-        elif percent // 10 > self.shown:
-            self.shown = percent // 10
-            print(f"tick {tick}/{last} ({percent}%)", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.tty:
-            print(file=sys.stderr)
-
-
-def _summary_table(path: Path, result: RunResult) -> str:
-    """The run's numbers, then what the recording says (``recordings.inspect.summarize``)."""
-    rows = [
-        ("agents", str(result.agents)),
-        ("ticks", f"{max(result.completed_ticks, 0)} of {result.ticks}"),
-        ("simulated s", f"{result.sim_s:.2f}"),
-        ("wall s (after start-up)", f"{result.wall_s:.2f}"),
-        ("real-time factor", f"{result.rtf:.2f}"),
-        ("start-up s (all alive)", f"{result.alive_s:.2f}"),
-    ]
-    if result.failures:
-        rows.append(("failed processes", ", ".join(f"{n} ({c})" for n, c in result.failures)))
-    try:
-        from recordings import inspect
-
-        summary = inspect.summarize(path)
-    except Exception as exc:  # the summary is a courtesy; the run itself is over
-        rows.append(("recording summary", f"unavailable: {exc}"))
-        summary = {}
-    radio = summary.get("radio") or {}
-    if radio:
-        dropped = radio.get("dropped") or {}
-        rows.append(("radio sent / delivered", f"{radio.get('sent')} / {radio.get('delivered')}"))
-        rows.append(("radio dropped", ", ".join(f"{k} {v}" for k, v in sorted(dropped.items())) or "none"))
-    control = summary.get("control_plane") or {}
-    if control:
-        rows.append(("control plane published / recorded", f"{control.get('published')} / {control.get('recorded')}"))
-    loc = summary.get("localization") or {}
-    if "rmse" in loc:
-        rows.append(("localization RMSE / max error (m)", f"{_num(loc.get('rmse'))} / {_num(loc.get('max_error'))}"))
-    if summary.get("digest"):
-        rows.append(("digest", str(summary["digest"])))
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
-
-
-def _num(value: Any) -> str:
-    return f"{value:.3f}" if isinstance(value, (int, float)) else str(value)
-
-
-def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
-    s = scn.with_overrides(s, seed=args.seed, duration=args.duration)
-    out = args.out if args.out is not None else default_out(s)
-    if out.exists() and out.is_dir():
-        raise UsageError(f"--out: {out} is a directory")
-    shown = _Progress()
-    print(f"swarm: {s.name}: {len(s.beacons)} beacons, {len(s.robots)} robots, {scn.n_ticks(s)} ticks of {s.dt} s, seed {s.seed}", file=sys.stderr)
-    try:
-        result = execute(s, out, realtime=args.realtime, connect=args.connect, progress=shown)
-    except RuntimeError as exc:
-        shown.close()
-        print(f"swarm: error: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        shown.close()
-    print(f"recording: {result.path}")
-    print(_summary_table(Path(result.path), result))
-    if result.stopped == "signal":
-        print("swarm: stopped by signal; the recording holds the ticks done so far", file=sys.stderr)
-        return 130
-    return 0 if result.stopped == "completed" and not result.failures else 1
-
-
-def demo(args: argparse.Namespace) -> int:
-    """``swarm demo``: the embedded default scenario."""
-    return launch(scenarios.demo(), args)
-
-
-def run(args: argparse.Namespace) -> int:
-    """``swarm run SCENARIO.toml``: a scenario file, validated before any process starts."""
-    return launch(scn.load(args.scenario), args)

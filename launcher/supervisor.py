@@ -31,9 +31,8 @@ PRELOAD = [
     "bus.lockstep",
     "agents.scenario",
     "agents.localization",
-    "agents.world",
-    "agents.robot",
-    "agents.beacon",
+    "agents.world.process",
+    "agents.agent",
 ]
 _PR_SET_PDEATHSIG = 1
 
@@ -42,6 +41,11 @@ def context() -> multiprocessing.context.BaseContext:
     """The forkserver context with :data:`PRELOAD` (started now, before any Zenoh session opens)."""
     ctx = multiprocessing.get_context("forkserver")
     preload = list(PRELOAD)
+    # Every registered behaviour's module (the built-in ones and the installed plug-ins').
+    from agents import behaviours
+
+    behaviours.discover()
+    preload += sorted({behaviours.get(name).factory.__module__ for name in behaviours.names()} - {"__main__"})
     with contextlib.suppress(ImportError):
         importlib.import_module("recordings.recorder")
         preload.append("recordings.recorder")

@@ -9,8 +9,6 @@ own counts (recorded), localization from ``state/<robot>`` against ``truth/<robo
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 from collections import Counter
 from pathlib import Path
@@ -20,9 +18,8 @@ import msgspec
 
 from bus import keys, messages
 from bus.codec import decoder
-from launcher.errors import UsageError
 from recordings import reader
-from recordings.digest import digest, digest_of
+from recordings.digest import digest_of
 
 NS_PER_S = 1e9
 
@@ -137,17 +134,3 @@ def format_summary(s: dict[str, Any]) -> str:
         f"digest         {s['digest']}",
     ]
     return "\n".join(lines)
-
-
-def main(args: argparse.Namespace) -> int:
-    """``swarm inspect``: print the summary (``--json``: one JSON object; ``--digest``: the digest)."""
-    path = Path(args.file)
-    try:
-        if getattr(args, "digest", False):
-            print(digest(path))
-            return 0
-        summary = summarize(path)
-    except (ValueError, OSError) as exc:
-        raise UsageError(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None
-    print(json.dumps(summary, indent=2) if getattr(args, "json", False) else format_summary(summary))
-    return 0

@@ -6,6 +6,8 @@ pointing at ``swarm recover``.
 
 from __future__ import annotations
 
+import contextlib
+import struct
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -16,6 +18,8 @@ from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 
 from bus import codec
+from bus.messages import Radio, decode_body
+from recordings.errors import RecordingError
 from recordings.writer import kind_of, message_type
 
 
@@ -49,16 +53,16 @@ def _check(path: Path) -> Path:
 
 @contextmanager
 def open_recording(path: Path) -> Iterator[SeekingReader]:
-    """A seeking MCAP reader on ``path``; ``ValueError`` naming the file if it is not a finished MCAP."""
+    """A seeking MCAP reader on ``path``; :class:`RecordingError` naming the file if it is not a finished MCAP."""
     path = _check(path)
     with open(path, "rb") as stream:
         try:
             reader = SeekingReader(stream)
             summary = reader.get_summary()
-        except (McapError, OSError, ValueError) as exc:
-            raise ValueError(_unreadable(path, stream, exc)) from None
+        except (McapError, OSError, ValueError, struct.error) as exc:  # struct.error: shorter than the magic
+            raise RecordingError(_unreadable(path, stream, exc)) from None
         if summary is None:
-            raise ValueError(f"{path}: MCAP file has no summary section (unfinished? try `swarm recover`)")
+            raise RecordingError(f"{path}: MCAP file has no summary section (unfinished? try `swarm recover`)")
         yield reader
 
 
@@ -84,7 +88,13 @@ def decode(key: str, data: bytes) -> Any:
     struct = message_type(kind_of(key))
     if struct is None:
         return msgspec.json.decode(data)
-    return codec.decode(data, struct)
+    message = codec.decode(data, struct)
+    if isinstance(message, Radio):
+        # A radio body stays raw until decoded against the registered bodies; one nobody
+        # registered in this process stays raw.
+        with contextlib.suppress(msgspec.DecodeError, msgspec.ValidationError):
+            message = msgspec.structs.replace(message, body=decode_body(message.body))
+    return message
 
 
 def messages(path: Path) -> Iterator[Decoded]:

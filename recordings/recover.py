@@ -8,7 +8,6 @@ into a new indexed file; reading stops at the first record that is cut off or fa
 
 from __future__ import annotations
 
-import argparse
 import struct
 from pathlib import Path
 from typing import Any
@@ -18,7 +17,7 @@ from mcap.exceptions import InvalidMagic, McapError
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from launcher.errors import UsageError
+from recordings.errors import RecordingError
 from recordings.writer import RecordingWriter
 
 #: What a cut-off or corrupted record raises while it is read or unpacked.
@@ -69,7 +68,7 @@ def recover(broken: Path, fixed: Path) -> dict[str, Any]:
         try:
             first = next(records)
         except (InvalidMagic, *_DAMAGE) as exc:
-            raise ValueError(f"{broken}: not an MCAP file ({exc})") from None
+            raise RecordingError(f"{broken}: not an MCAP file ({exc})") from None
         chunks = 0
         finished = False
         error = ""
@@ -93,17 +92,3 @@ def recover(broken: Path, fixed: Path) -> dict[str, Any]:
             result = {"messages": copy.messages, "chunks": chunks, "truncated": not finished, "error": error}
             writer.add_metadata("recovered", {"source": broken.name, **{k: str(v) for k, v in result.items()}})
     return result
-
-
-def main(args: argparse.Namespace) -> int:
-    """``swarm recover``: write the recovered file and say what was kept."""
-    broken, fixed = Path(args.file), Path(args.output)
-    try:
-        result = recover(broken, fixed)
-    except (ValueError, OSError) as exc:
-        raise UsageError(str(exc)) from None
-    tail = ("the tail was cut off: the incomplete chunk after them was dropped"
-            if result["truncated"] else "the file was complete")
-    print(f"recovered {result['messages']} messages in {result['chunks']} complete chunks "
-          f"from {broken} into {fixed}; {tail}")
-    return 0

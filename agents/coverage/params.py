@@ -16,7 +16,6 @@ THESIS_PEAKS: tuple[tuple[tuple[float, float], float], ...] = (
     ((0.8, 0.2), 0.03),
 )
 GLOBAL_MAXIMUM = (0.8, 0.8)
-UNIT_SQUARE = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
 
 
 @dataclass(frozen=True)

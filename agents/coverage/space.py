@@ -11,33 +11,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-
-def _polygon(vertices: Sequence[Sequence[float]], name: str) -> np.ndarray:
-    array = np.asarray(vertices, dtype=float)
-    if array.ndim != 2 or array.shape[1] != 2 or len(array) < 3:
-        raise ValueError(f"{name} must be a (K >= 3, 2) array of vertices, got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} has non-finite vertices")
-    if abs(polygon_area(array)) <= 0.0:
-        raise ValueError(f"{name} has zero area")
-    return array
-
-
-def polygon_area(vertices: np.ndarray) -> float:
-    """Signed shoelace area of a (K, 2) polygon."""
-    x, y = vertices[:, 0], vertices[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
-
-
-def inside_polygon(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """Even-odd ray casting: (M, 2) points, (K, 2) vertices -> (M,) bool."""
-    x, y = points[:, 0][:, None], points[:, 1][:, None]
-    x0, y0 = vertices[:, 0][None, :], vertices[:, 1][None, :]
-    x1, y1 = np.roll(vertices[:, 0], -1)[None, :], np.roll(vertices[:, 1], -1)[None, :]
-    straddles = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    return np.count_nonzero(straddles & (x < x_cross), axis=1) % 2 == 1
+from agents import polygon as poly_
 
 
 @dataclass(frozen=True)
@@ -50,13 +24,13 @@ class MissionSpace:
     @classmethod
     def polygon(cls, boundary: Sequence[Sequence[float]], obstacles: Sequence[Sequence[Sequence[float]]] = ()) -> "MissionSpace":
         return cls(
-            _polygon(boundary, "boundary"),
-            tuple(_polygon(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)),
+            poly_.as_vertices(boundary, "boundary"),
+            tuple(poly_.as_vertices(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)),
         )
 
     @classmethod
     def unit_square(cls) -> "MissionSpace":
-        return cls.polygon(((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)))
+        return cls.polygon(poly_.UNIT_SQUARE)
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -71,9 +45,9 @@ class MissionSpace:
     def contains(self, points: np.ndarray) -> np.ndarray:
         """(M, 2) -> (M,) bool: inside the boundary and outside every obstacle."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
-        inside = inside_polygon(points, self.boundary)
+        inside = poly_.inside(self.boundary, points)
         for obstacle in self.obstacles:
-            inside &= ~inside_polygon(points, obstacle)
+            inside &= ~poly_.inside(obstacle, points)
         return inside
 
 

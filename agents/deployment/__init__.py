@@ -8,6 +8,8 @@
 - `network`: a growing network whose beacons localize themselves and carry their covariance.
 - `growth`: grow a network with each strategy (triangle grid, Random, Max, Grid, Alg. 4, Alg. 5).
 - `experiment`, `bench`: `swarm experiment deployment`, `swarm bench deployment`.
+
+Omega itself (validation, membership, sampling) is `agents.polygon`.
 """
 
 from agents.deployment.consensus import Agreement, NaiveState, Offer, naive_step, simulate, start, step
@@ -25,7 +27,6 @@ from agents.deployment.grid import arrangement_points, lattice, lattice_density,
 from agents.deployment.growth import STRATEGIES, Config, Growth, Step, grow, measure
 from agents.deployment.network import Network, self_localize
 from agents.deployment.node import BeaconState, Deploy, DesignParams, Position, beacon, beacon_step
-from agents.deployment.polygon import area, contains, validate_polygon
 from agents.deployment.quality import (
     RULES,
     Quality,
@@ -56,13 +57,11 @@ __all__ = [
     "Step",
     "acceptable",
     "add_beacon_variance",
-    "area",
     "beacon",
     "beacon_step",
     "arrangement_points",
     "candidate_triplets",
     "circle_distance",
-    "contains",
     "design_candidate",
     "grow",
     "lattice",
@@ -80,6 +79,5 @@ __all__ = [
     "step",
     "triangle_grid",
     "triplet_covariance",
-    "validate_polygon",
     "visible_counts",
 ]

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from agents import polygon as poly_
 from agents.deployment import params as P
-from agents.deployment import polygon as poly_
 from agents.deployment.design import acceptable, design_candidate, objective
 from agents.localization import variance_map
 
@@ -63,7 +63,7 @@ def full_map(triplet, covariances, taken, polygon, d_max, bearing_var, separatio
 
 def run(quick: bool = False) -> dict:
     """Time designs and the experiment; `quick` uses small sizes (a smoke run of a few seconds)."""
-    polygon = poly_.validate_polygon(P.UNIT_SQUARE)
+    polygon = poly_.validate_polygon(poly_.UNIT_SQUARE)
     anchors = np.asarray(P.ANCHORS)
     tri = anchors[[0, 1, 2]]
     args = (tri, P.BEACON_VAR, anchors, polygon, P.D_MAX, P.BEARING_VAR, P.SEPARATION)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.deployment import polygon as poly_
+from agents import polygon as poly_
 from agents.deployment.params import SEARCH_COARSE, SEARCH_FINE, SEARCH_KEEP, SEARCH_LEVELS
 from agents.deployment.quality import as_covariances, mean_variance, triplet_covariance
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from agents.deployment import polygon as poly_
+from agents import polygon as poly_
 from agents.deployment.quality import RANGE_TOL
 
 

@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from agents import polygon as poly_
 from agents.deployment import consensus as cons
 from agents.deployment import params as P
-from agents.deployment import polygon as poly_
 from agents.deployment.design import design_candidate
 from agents.deployment.grid import triangle_grid
 from agents.deployment.network import Network
@@ -44,7 +44,7 @@ STRATEGIES = ("triangle_grid", "random", "max", "grid", "algorithm4", "algorithm
 class Config:
     """Parameters of one growth run (defaults from `params`)."""
 
-    polygon: tuple = P.UNIT_SQUARE
+    polygon: tuple = poly_.UNIT_SQUARE
     anchors: tuple = P.ANCHORS
     d_max: float = P.D_MAX
     beacon_var: float = P.BEACON_VAR

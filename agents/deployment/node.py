@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from agents import polygon as poly_
 from agents.deployment import consensus as cons
 from agents.deployment import params as P
 from agents.deployment.design import design_candidate
@@ -42,7 +43,7 @@ class Deploy:
 class DesignParams:
     """What a beacon needs to design (defaults from `params`)."""
 
-    polygon: tuple = P.UNIT_SQUARE
+    polygon: tuple = poly_.UNIT_SQUARE
     d_max: float = P.D_MAX
     bearing_var: float = P.BEARING_VAR
     separation: float = P.SEPARATION

@@ -46,8 +46,6 @@ GRID_POINTS = 100
 BUDGET = 150
 """Beacon budget of one growth run (anchors included)."""
 
-UNIT_SQUARE = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
-
 ANCHORS = (
     (0.5 - D_MAX / 2, 0.5 - D_MAX * math.sqrt(3) / 6),
     (0.5 + D_MAX / 2, 0.5 - D_MAX * math.sqrt(3) / 6),

@@ -52,7 +52,9 @@ def to_toml_bytes(s: Scenario) -> bytes:
 
     Equal scenarios give equal bytes, and ``loads(to_toml_bytes(s)) == s``.
     """
+    from agents.scenario.load import with_behaviours
+
     out: list[str] = []
-    _emit(msgspec.to_builtins(s), "", "", out)
+    _emit(msgspec.to_builtins(with_behaviours(s)), "", "", out)
     return ("\n".join(out) + "\n").encode()
 

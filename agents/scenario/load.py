@@ -18,7 +18,7 @@ from typing import Any, get_args
 import msgspec
 import numpy as np
 
-from agents.deployment import polygon
+from agents import polygon
 from agents.scenario.schema import (
     _INFINITE_OK,
     RESERVED_IDS,
@@ -58,8 +58,9 @@ def _translate(error: msgspec.ValidationError) -> tuple[str, str]:
     return path or "<top level>", reason
 
 
-def loads(data: bytes | str, source: str = "<string>") -> Scenario:
-    """Parse and validate scenario TOML; ``source`` names the file in error messages."""
+def loads(data: bytes | str, source: str = "<string>", search: str | None = None) -> Scenario:
+    """Parse and validate scenario TOML; ``source`` names the file in error messages, ``search``
+    is a folder searched first for the scenario's plugin modules (its file's)."""
     if isinstance(data, bytes):
         try:
             data = data.decode("utf-8")
@@ -74,7 +75,74 @@ def loads(data: bytes | str, source: str = "<string>") -> Scenario:
     except msgspec.ValidationError as exc:
         key, reason = _translate(exc)
         raise ScenarioError(f"{source}: {key}: {reason}") from None
-    return validate(scenario, source)
+    return validate(with_behaviours(scenario, source, search), source)
+
+
+def _agent_behaviour(agent: Any, kind: str, where: str, source: str) -> Any:
+    """``agent`` with its ``behaviour`` table validated into its behaviour's params Struct (and a
+    robot's ``body`` resolved); raises :class:`ScenarioError` naming the dotted key."""
+    from agents import behaviours
+
+    raw = agent.behaviour
+    if raw is None:
+        raw = {"kind": behaviours.default(kind)}
+    if isinstance(raw, msgspec.Struct):
+        name = raw.__struct_config__.tag
+        raw = msgspec.to_builtins(raw)
+    elif isinstance(raw, dict):
+        name = raw.get("kind")
+    else:
+        raise ScenarioError(f"{source}: {where}.behaviour: expected a table {{kind = \"...\"}}, got {type(raw).__name__}")
+    if not isinstance(name, str):
+        raise ScenarioError(f"{source}: {where}.behaviour.kind: required key is missing (known: {', '.join(behaviours.names())})")
+    try:
+        spec = behaviours.get(name)
+    except KeyError as exc:
+        raise ScenarioError(f"{source}: {where}.behaviour.kind: {exc.args[0]}") from None
+    if kind not in spec.kinds:
+        raise ScenarioError(f"{source}: {where}.behaviour.kind: behaviour {name!r} is for {' or '.join(spec.kinds)} agents, not a {kind}")
+    try:
+        params = msgspec.convert(raw, spec.params)
+    except msgspec.ValidationError as exc:
+        key, reason = _translate(exc)
+        raise ScenarioError(f"{source}: {where}.behaviour.{key}: {reason}") from None
+    changes: dict[str, Any] = {"behaviour": params}
+    if kind == "robot":
+        body = agent.body or (spec.body if spec.body != "static" else "unicycle")
+        if "odometry" in spec.sensors and body != "unicycle":
+            raise ScenarioError(f"{source}: {where}.body: behaviour {name!r} reads odometry, which needs body = \"unicycle\", got {body!r}")
+        changes["body"] = body
+    return msgspec.structs.replace(agent, **changes)
+
+
+def with_behaviours(s: Scenario, source: str = "<scenario>", search: str | None = None) -> Scenario:
+    """``s`` after importing its plugins, with every agent's behaviour resolved (see
+    :func:`_agent_behaviour`)."""
+    from agents import behaviours
+
+    try:
+        behaviours.load_plugins(s.plugins, search)
+    except ImportError as exc:
+        raise ScenarioError(f"{source}: plugins: {exc}") from None
+    beacons = tuple(_agent_behaviour(b, "beacon", f"beacons[{i}]", source) for i, b in enumerate(s.beacons))
+    robots = tuple(_agent_behaviour(r, "robot", f"robots[{i}]", source) for i, r in enumerate(s.robots))
+    return msgspec.structs.replace(s, beacons=beacons, robots=robots)
+
+
+def agent(kind: str, spec: dict[str, Any], source: str = "<spawn>") -> Any:
+    """One agent's scenario Struct (``Beacon`` / ``Robot``) from its table, behaviour resolved:
+    how a spawn request becomes an agent. Raises :class:`ScenarioError`."""
+    from agents.scenario.schema import Beacon, Robot
+
+    struct = {"beacon": Beacon, "robot": Robot}.get(kind)
+    if struct is None:
+        raise ScenarioError(f"{source}: kind: expected 'beacon' or 'robot', got {kind!r}")
+    try:
+        value = msgspec.convert(spec, struct)
+    except msgspec.ValidationError as exc:
+        key, reason = _translate(exc)
+        raise ScenarioError(f"{source}: {key}: {reason}") from None
+    return _agent_behaviour(value, kind, kind, source)
 
 
 def load(path: Path | str) -> Scenario:
@@ -88,7 +156,7 @@ def load(path: Path | str) -> Scenario:
         raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read scenario file: {exc.strerror or exc}") from None
-    return loads(data, source=str(path))
+    return loads(data, source=str(path), search=str(path.resolve().parent))
 
 
 # --------------------------------------------------------------------------- validation

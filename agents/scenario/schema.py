@@ -1,7 +1,8 @@
-"""Scenario files: the schema, its defaults, loading, validation and the canonical encoding.
+"""The scenario schema: what a scenario holds and its defaults (the Structs below).
 
-This module is the ONE place that knows what a scenario holds and what its defaults are (the
-defaults of the Structs below). Nothing else parses scenario TOML. A scenario file looks like::
+This module is the ONE place that knows what a scenario holds and what its defaults are.
+Loading and validation are :mod:`agents.scenario.load`, the canonical encoding
+:mod:`agents.scenario.canonical`. A scenario file looks like::
 
     name = "demo"                 # run name; a valid key chunk (bus.keys.check_name)
     seed = 7                      # run seed (>= 0)
@@ -24,6 +25,8 @@ defaults of the Structs below). Nothing else parses scenario TOML. A scenario fi
     id = "r1"
     pose = [0.0, 0.0, 0.0]        # x, y (m), theta (rad); inside the mission polygon
     speed_noise = 0.01            # odometry variance of measured v, (m/s)^2
+    behaviour = {kind = "path_follower"}   # a registered behaviour (agents.behaviours); the default
+    body = "unicycle"             # "unicycle" | "holonomic"; default: the behaviour's
     [robots.path]
     kind = "thesis"               # the thesis's typical trajectory (Sec. 6.1.1)
 
@@ -59,29 +62,20 @@ defaults of the Structs below). Nothing else parses scenario TOML. A scenario fi
     trigger = 0.02                # m: update when sqrt(P_xx + P_yy) exceeds it
     method = "best"               # "best" | "fused" | "lsq" (agents.localization.fusion)
 
-Public API:
-
-- :func:`load` (file), :func:`loads` (bytes/str), :func:`demo`, :func:`example`,
-  :func:`examples` — every way in raises :class:`agents.scenario.ScenarioError` with
-  ``"<file>: <dotted.key>: <reason>"`` for unknown keys, wrong types and impossible values.
-- :func:`validate` — the semantic checks (also run by :func:`with_overrides`).
-- :func:`with_overrides`, :func:`n_ticks`, :func:`tick_time_ns`, :func:`agent_ids`,
-  :func:`describe` (string metadata for the recording), :func:`to_toml_bytes` (canonical bytes:
-  the MCAP attachment; ``loads(to_toml_bytes(s)) == s``).
-- :func:`path_command` — a robot's commanded ``(v, omega)`` at a tick for its path (part of the
-  scenario's meaning), :func:`mission_contains` — point-in-mission test.
+Facts derived from a scenario: :func:`n_ticks`, :func:`tick_time_ns`, :func:`agent_ids`,
+:func:`describe` (string metadata for the recording), :func:`loss_model`, :func:`mission_contains`.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
 import msgspec
 import numpy as np
 
 from agents.localization import params as thesis
-from agents.deployment import polygon
+from agents import polygon
 __all__ = ["TAU", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Scenario", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi
@@ -99,7 +93,7 @@ RESERVED_IDS = frozenset({"world", "launcher", "recorder"})
 #: Float fields where ``inf`` means "unlimited" (every other float must be finite).
 _INFINITE_OK = frozenset({"sensors.range", "radio.range"})
 
-_UNIT_SQUARE: tuple[Point, ...] = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
+_UNIT_SQUARE: tuple[Point, ...] = polygon.UNIT_SQUARE
 
 
 
@@ -153,11 +147,17 @@ RobotPath = Union[ThesisPath, WaypointPath]
 
 
 class Beacon(_Schema):
-    """A static beacon: its position and the isotropic variance of that position (m^2)."""
+    """A static beacon: its position and the isotropic variance of that position (m^2).
+
+    ``behaviour``: what it does, ``{kind = "<name>", ...parameters}`` of a registered behaviour
+    (:mod:`agents.behaviours`; default ``position_server``). After loading it holds that
+    behaviour's validated parameter Struct.
+    """
 
     id: str
     position: Point
     variance: Variance = 0.0
+    behaviour: Any = None
 
 
 class Robot(_Schema):
@@ -167,6 +167,9 @@ class Robot(_Schema):
     ((rad/s)^2) — the thesis's R_w = 0.01 is ``speed_noise``. ``motion_speed_noise`` /
     ``motion_turn_noise``: variances of the executed v and omega around the command (the world's
     ground truth). ``localize``: whether the robot runs ToTal + EKF (needs >= 3 beacons).
+    ``behaviour``: as for a beacon (default ``path_follower``); ``body``: the body model the
+    world moves it with, ``"unicycle"`` (wheel speeds) or ``"holonomic"`` (a velocity); default
+    the behaviour's.
     """
 
     id: str
@@ -179,6 +182,8 @@ class Robot(_Schema):
     motion_turn_noise: Variance = 0.0
     localize: bool = True
     path: RobotPath = ThesisPath()
+    behaviour: Any = None
+    body: Literal["unicycle", "holonomic"] | None = None
 
 
 # --------------------------------------------------------------------------- sensing, radio
@@ -248,9 +253,14 @@ class Localization(_Schema):
 
 
 class Scenario(_Schema):
-    """One run: mission polygon, agents, sensors, radio, tick length, duration, seed."""
+    """One run: mission polygon, agents, sensors, radio, tick length, duration, seed.
+
+    ``plugins``: modules to import before the agents' behaviours are resolved (each may
+    register behaviours; a scenario file's folder is searched first).
+    """
 
     name: str
+    plugins: tuple[str, ...] = ()
     seed: Count = 0
     dt: Positive = 0.1
     duration: Positive = 15.0

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from launcher.errors import UsageError
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("inspect", help="summarize an MCAP recording")
@@ -16,6 +18,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _inspect(args: argparse.Namespace) -> int:
-    from recordings import inspect
+    """Print the summary (``--json``: one JSON object; ``--digest``: only the content digest)."""
+    import json
 
-    return inspect.main(args)
+    from recordings.digest import digest
+    from recordings.errors import RecordingError
+    from recordings.inspect import format_summary, summarize
+
+    path = Path(args.file)
+    try:
+        if args.digest:
+            print(digest(path))
+            return 0
+        summary = summarize(path)
+    except RecordingError:
+        raise  # names the file already; the CLI reports every ValueError with exit code 2
+    except (ValueError, OSError) as exc:
+        # e.g. a permission error, which the CLI would show as a traceback; the file must be named
+        raise UsageError(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None
+    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0

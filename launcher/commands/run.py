@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from launcher.commands.arguments import positive_float, seed
+from launcher.errors import UsageError
+
+if TYPE_CHECKING:
+    from agents import scenario as scn
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -14,6 +20,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: the scenario's)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
     parser.add_argument("--connect", default=None, metavar="ENDPOINT", help="use an existing Zenoh router (e.g. tcp/127.0.0.1:7447)")
+    parser.add_argument("--inproc", action="store_true", help="run every agent inside this one process (same recording digest, no Zenoh)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,13 +33,112 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.set_defaults(func=_run)
 
 
-def _demo(args: argparse.Namespace) -> int:
+class _Progress:
+    """Ticks done, on stderr: a rewritten line on a terminal, a line per 10 % otherwise."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+        self.shown = -1
+
+    def __call__(self, tick: int, last: int) -> None:
+        percent = 100 * tick // max(last, 1)
+        if self.tty:
+            print(f"\rtick {tick}/{last} ({percent}%)", end="", file=sys.stderr, flush=True)
+        elif percent // 10 > self.shown:
+            self.shown = percent // 10
+            print(f"tick {tick}/{last} ({percent}%)", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.tty:
+            print(file=sys.stderr)
+
+
+def _summary_table(path: Path, result: Any) -> str:
+    """The run's numbers, then what the recording says (``recordings.inspect.summarize``)."""
+    rows = [
+        ("agents", str(result.agents)),
+        ("ticks", f"{max(result.completed_ticks, 0)} of {result.ticks}"),
+        ("simulated s", f"{result.sim_s:.2f}"),
+        ("wall s (after start-up)", f"{result.wall_s:.2f}"),
+        ("real-time factor", f"{result.rtf:.2f}"),
+        ("start-up s (all alive)", f"{result.alive_s:.2f}"),
+    ]
+    if result.joined:
+        rows.append(("agents joined at run time", str(result.joined)))
+    if result.failures:
+        rows.append(("failed processes", ", ".join(f"{n} ({c})" for n, c in result.failures)))
+    try:
+        from recordings import inspect
+
+        summary = inspect.summarize(path)
+    except Exception as exc:  # the summary is a courtesy; the run itself is over
+        rows.append(("recording summary", f"unavailable: {exc}"))
+        summary = {}
+    radio = summary.get("radio") or {}
+    if radio:
+        dropped = radio.get("dropped") or {}
+        rows.append(("radio sent / delivered", f"{radio.get('sent')} / {radio.get('delivered')}"))
+        rows.append(("radio dropped", ", ".join(f"{k} {v}" for k, v in sorted(dropped.items())) or "none"))
+    control = summary.get("control_plane") or {}
+    if control:
+        rows.append(("control plane published / recorded", f"{control.get('published')} / {control.get('recorded')}"))
+    loc = summary.get("localization") or {}
+    if "rmse" in loc:
+        rows.append(("localization RMSE / max error (m)", f"{_num(loc.get('rmse'))} / {_num(loc.get('max_error'))}"))
+    if summary.get("digest"):
+        rows.append(("digest", str(summary["digest"])))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def _num(value: Any) -> str:
+    return f"{value:.3f}" if isinstance(value, (int, float)) else str(value)
+
+
+def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
+    """Run ``s`` with the CLI's options; prints the recording's path and summary; the exit code."""
+    from agents import scenario as scn
     from launcher import runner
 
-    return runner.demo(args)
+    s = scn.with_overrides(s, seed=args.seed, duration=args.duration)
+    out = args.out if args.out is not None else runner.default_out(s)
+    if out.exists() and out.is_dir():
+        raise UsageError(f"--out: {out} is a directory")
+    shown = _Progress()
+    where = "in one process" if args.inproc else "one process per agent"
+    print(f"swarm: {s.name}: {len(s.beacons)} beacons, {len(s.robots)} robots, {scn.n_ticks(s)} ticks of {s.dt} s, seed {s.seed}, {where}", file=sys.stderr)
+    if args.inproc and args.connect is not None:
+        raise UsageError("--inproc: runs without Zenoh, so it cannot --connect to a router")
+    try:
+        if args.inproc:
+            from launcher.inproc import execute_inproc
+
+            result = execute_inproc(s, out, realtime=args.realtime, progress=shown)
+        else:
+            result = runner.execute(s, out, realtime=args.realtime, connect=args.connect, progress=shown)
+    except RuntimeError as exc:
+        shown.close()
+        print(f"swarm: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        shown.close()
+    print(f"recording: {result.path}")
+    print(_summary_table(Path(result.path), result))
+    if result.stopped == "signal":
+        print("swarm: stopped by signal; the recording holds the ticks done so far", file=sys.stderr)
+        return 130
+    return 0 if result.stopped == "completed" and not result.failures else 1
+
+
+def _demo(args: argparse.Namespace) -> int:
+    """``swarm demo``: the embedded default scenario."""
+    from launcher import scenarios
+
+    return launch(scenarios.demo(), args)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from launcher import runner
+    """``swarm run SCENARIO.toml``: a scenario file, validated before any process starts."""
+    from agents import scenario as scn
 
-    return runner.run(args)
+    return launch(scn.load(args.scenario), args)

@@ -243,7 +243,7 @@ def test_structs_are_frozen():
     with pytest.raises(AttributeError):
         s.seed = 1
     assert hash(s) == hash(shipped.demo())
-    assert msgspec.convert(msgspec.to_builtins(s), sc.Scenario) == s
+    assert sc.with_behaviours(msgspec.convert(msgspec.to_builtins(s), sc.Scenario)) == s
 
 
 def test_mission_contains_is_boundary_inclusive_and_handles_concave_polygons():
@@ -253,7 +253,7 @@ def test_mission_contains_is_boundary_inclusive_and_handles_concave_polygons():
 
 
 def test_the_module_docstring_example_is_a_valid_scenario():
-    block = sc.schema.__doc__.split("looks like::")[1].split("Public API")[0]
+    block = sc.schema.__doc__.split("looks like::")[1].split("Facts derived")[0]
     s = sc.loads(textwrap.dedent(block), "docstring")
     assert isinstance(s.radio.loss, sc.GilbertElliott) and len(s.radio.partitions) == 1
     assert sc.n_ticks(s) == 150 and sc.agent_ids(s, "robot") == ["r1", "r2"]
@@ -276,5 +276,6 @@ def test_canonical_bytes_round_trip_exactly(positions, variance, p, seed, dt):
         beacons=tuple(sc.Beacon(id=f"b{i}", position=xy, variance=variance) for i, xy in enumerate(positions)),
         radio=sc.Radio(loss=sc.Bernoulli(p=p)),
     )
+    s = sc.with_behaviours(s)  # what loading does: every agent's behaviour resolved
     again = sc.loads(sc.to_toml_bytes(s))
     assert again == s and sc.to_toml_bytes(again) == sc.to_toml_bytes(s)

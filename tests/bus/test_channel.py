@@ -61,11 +61,11 @@ def test_gilbert_elliott_losses_come_in_bursts_of_mean_length_one_over_p_bg():
     radio = Radio(range=1.0, loss=GilbertElliott(p_gb=p_gb, p_bg=p_bg, loss_good=0.0, loss_bad=1.0))
     ids = ["a", "b", "c"]
     positions = np.array([[0.0, 0.0], [0.3, 0.0], [0.0, 0.3]])
-    model = LinkModel(radio, ids, 0.1, np.random.default_rng(5))
+    model = LinkModel(radio, 0.1, np.random.default_rng(5))
     lost = {(s, r): [] for s in ids for r in ids if s != r}
     reasons = set()
     for tick in range(ticks):
-        table = model.step(tick, positions)
+        table = model.step(tick, ids, positions)
         for (src, dst), seq in lost.items():
             decision = decide(RUN_SEED, src, dst, tick, table[dst][src])
             seq.append(not decision.delivered)
@@ -126,10 +126,10 @@ def test_no_radio_message_crosses_beyond_range():
     rng = np.random.default_rng(2)
     ids = [f"a{i}" for i in range(40)]
     radio = Radio(range=0.5, loss=NoLoss())
-    model = LinkModel(radio, ids, 0.1, np.random.default_rng(3))
+    model = LinkModel(radio, 0.1, np.random.default_rng(3))
     for tick in range(5):
         positions = rng.random((len(ids), 2)) * 2.0
-        table = model.step(tick, positions)
+        table = model.step(tick, ids, positions)
         reach = brute_force_in_range(positions, 0.5)
         for j, dst in enumerate(ids):
             for i, src in enumerate(ids):
@@ -150,9 +150,9 @@ def test_partitions_cut_exactly_the_cross_group_links():
     radio = Radio(range=np.inf, partitions=(Partition(start=1.0, end=2.0, groups=(tuple(west), tuple(east))),))
     group = {a: 0 for a in west} | {a: 1 for a in east} | {a: 2 for a in ids[8:]}
     positions = np.random.default_rng(4).random((12, 2))
-    model = LinkModel(radio, ids, 0.1, np.random.default_rng(0))
+    model = LinkModel(radio, 0.1, np.random.default_rng(0))
     for tick, active in [(0, False), (9, False), (10, True), (19, True), (20, False)]:
-        table = model.step(tick, positions)
+        table = model.step(tick, ids, positions)
         for dst in ids:
             for src in ids:
                 if src == dst:
@@ -197,9 +197,9 @@ def test_link_model_is_a_function_of_its_seed():
     radio = Radio(range=0.4, loss=GilbertElliott(p_gb=0.2, p_bg=0.3))
 
     def run(seed):
-        model = LinkModel(radio, ids, 0.1, np.random.default_rng(seed))
+        model = LinkModel(radio, 0.1, np.random.default_rng(seed))
         walk = np.random.default_rng(7)
-        return [model.step(k, walk.random((30, 2))).burst.copy() for k in range(20)]
+        return [model.step(k, ids, walk.random((30, 2))).burst.copy() for k in range(20)]
 
     a, b, c = run(1), run(1), run(2)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))

@@ -12,7 +12,7 @@ from bus.channel import Link
 def samples():
     return {
         keys.HELLO: messages.Hello(sim_ns=0, id="r1", kind="robot", pid=123),
-        keys.CLOCK: messages.Tick(sim_ns=100, tick=1, high_water={"r1": 3}, expected=["b1", "r1"], rows=["b1"], final=False),
+        keys.CLOCK: messages.Tick(sim_ns=100, tick=1, expected=["b1", "r1"], rows=["b1"], final=False),
         keys.SENSE: messages.Sense(
             sim_ns=100, tick=1, agent="r1", odometry=(0.8, 0.0), bearings=[messages.Bearing("b1", 0.5)]
         ),
@@ -20,7 +20,10 @@ def samples():
             sim_ns=100, tick=1, agent="r1", messages=[("b1", 0)], links={"b1": Link(in_range=True, loss=0.1)}
         ),
         keys.TRUTH: messages.Truth(sim_ns=100, tick=1, id="r1", pose=(0.1, 0.2, 0.3)),
-        keys.DONE: messages.Done(sim_ns=100, tick=1, agent="r1", high_water=3, command=(1.0, 2.0), sent=[(3, "b1")]),
+        keys.DONE: messages.Done(
+            sim_ns=100, tick=1, agent="r1", actuation=(1.0, 2.0), sent=[(3, "b1")], wake=6,
+            spawn=[messages.Spawn(id="r1.1", kind="beacon", spec={"variance": 0.01}, here=True)],
+        ),
         keys.STATE: messages.State(
             sim_ns=100, tick=1, id="r1", kind="robot", pose=[0.1, 0.2, 0.3], covariance=[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
         ),
@@ -32,7 +35,19 @@ def samples():
         ),
         keys.STATS: messages.Stats(sim_ns=100, process="r1", published={"swarm/x/done/r1": 2}, malformed=1),
         keys.CONTROL: messages.Control(sim_ns=100, verb="stop"),
+        keys.JOIN: messages.Join(
+            sim_ns=200, tick=2, id="r1.1", kind="beacon", behaviour="position_server", parent="r1",
+            spec={"id": "r1.1", "position": [0.5, 0.5]}, pose=(0.5, 0.5, 0.0),
+        ),
+        keys.LEAVE: messages.Leave(sim_ns=300, tick=3, id="r1"),
     }
+
+
+def _comparable(message):
+    """A decoded Radio holds its body raw until the receiver decodes it (bus.messages.decode_body)."""
+    if isinstance(message, messages.Radio) and isinstance(message.body, msgspec.Raw):
+        return msgspec.structs.replace(message, body=messages.decode_body(message.body))
+    return message
 
 
 def test_every_kind_has_a_struct_with_sim_ns():
@@ -47,7 +62,7 @@ def test_round_trip_and_schema(kind):
     message = samples()[kind]
     struct = messages.message_type(kind)
     assert isinstance(message, struct)
-    assert codec.decode(codec.encode(message), struct) == message
+    assert _comparable(codec.decode(codec.encode(message), struct)) == message
     schema = json.loads(codec.json_schema(struct))
     assert schema["type"] == "object"
     assert "sim_ns" in schema["properties"]
@@ -57,12 +72,29 @@ def test_radio_bodies_are_tagged_unions():
     reply = messages.Radio(sim_ns=0, src="b1", seq=0, tick=0, dst="r1", body=messages.PositionReply((0.5, 0.6), 1e-4))
     payload = json.loads(codec.encode(reply))
     assert payload["body"]["type"] == "position_reply"
-    assert codec.decode(codec.encode(reply), messages.Radio).body == messages.PositionReply((0.5, 0.6), 1e-4)
+    assert messages.decode_body(codec.decode(codec.encode(reply), messages.Radio).body) == messages.PositionReply((0.5, 0.6), 1e-4)
+
+
+def test_radio_bodies_are_open_but_tags_unique():
+    class Ping(msgspec.Struct, frozen=True, tag="test_ping"):
+        n: int
+
+    class Impostor(msgspec.Struct, frozen=True, tag="position_reply"):
+        x: int
+
+    raw = msgspec.Raw(b'{"type": "test_ping", "n": 4}')
+    with pytest.raises(msgspec.ValidationError):
+        messages.decode_body(raw)  # not registered yet: undecodable, like any unknown body
+    messages.register_body(Ping)
+    assert messages.decode_body(raw) == Ping(4)
+    with pytest.raises(ValueError, match="position_reply"):
+        messages.register_body(Impostor)
+    assert messages.decode_body(b'{"type": "position_reply", "position": [1, 2], "variance": 0.5}') == messages.PositionReply((1.0, 2.0), 0.5)
 
 
 @pytest.mark.parametrize(
     "payload",
-    [b"not json", b'{"sim_ns": "late", "tick": 1, "high_water": {}, "expected": []}', b'{"tick": 1}', b"[]"],
+    [b"not json", b'{"sim_ns": "late", "tick": 1, "expected": []}', b'{"tick": 1}', b"[]"],
 )
 def test_malformed_payloads_raise_decode_errors(payload):
     with pytest.raises((codec.DecodeError, msgspec.ValidationError)):

@@ -105,11 +105,37 @@ def test_cli_json_digest_and_text(tmp_path, capsys):
     assert "sent 10, delivered 7" in text and out["digest"] in text
 
 
-@pytest.mark.parametrize("content", [None, b"plain text, not MCAP", b"\x89MCAP0\r\n\x01\x02"])
-def test_cli_bad_files_exit_2_naming_the_file(tmp_path, capsys, content):
-    path = tmp_path / "bad.mcap"
+BAD_FILES = [("bad.mcap", None), ("bad.mcap", b"plain text, not MCAP"), ("bad.mcap", b"\x89MCAP0\r\n\x01\x02"),
+             ("somefile.txt", b"plain text, not MCAP")]
+
+
+@pytest.mark.parametrize("name, content", BAD_FILES)
+@pytest.mark.parametrize("flag", [[], ["--json"], ["--digest"]])
+def test_cli_bad_files_exit_2_naming_the_file(tmp_path, capsys, name, content, flag):
+    path = tmp_path / name
     if content is not None:
         path.write_bytes(content)
-    assert swarm(["inspect", str(path)]) == 2
+    assert swarm(["inspect", str(path), *flag]) == 2
     err = capsys.readouterr().err
-    assert "bad.mcap" in err and "Traceback" not in err
+    assert err.startswith("swarm inspect: error: ") and name in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("name, content", BAD_FILES)
+def test_summarize_refuses_bad_files_naming_them(tmp_path, name, content):
+    path = tmp_path / name
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises((ValueError, FileNotFoundError), match=name):
+        summarize(path)
+
+
+def test_cli_os_errors_exit_2_naming_the_file(tmp_path, capsys, monkeypatch):
+    import recordings.inspect
+
+    def denied(path):
+        raise PermissionError(13, "Permission denied")  # as root, chmod 0 would not stop the read
+
+    monkeypatch.setattr(recordings.inspect, "summarize", denied)
+    assert swarm(["inspect", str(tmp_path / "locked.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert "locked.mcap: " in err and "Permission denied" in err and "Traceback" not in err

@@ -5,6 +5,7 @@ from mcap.reader import make_reader
 
 from launcher.cli import main as swarm
 from recordings import reader
+from recordings.errors import RecordingError
 from recordings.recover import recover
 from recordings.writer import RecordingWriter
 
@@ -61,7 +62,7 @@ def test_a_finished_file_is_copied_whole(tmp_path):
 
 def test_errors_name_the_file(tmp_path, capsys):
     (tmp_path / "notes.txt").write_text("not an mcap file")
-    with pytest.raises(ValueError, match="notes.txt: not an MCAP file"):
+    with pytest.raises(RecordingError, match="notes.txt: not an MCAP file"):
         recover(tmp_path / "notes.txt", tmp_path / "out.mcap")
     _finished(tmp_path / "whole.mcap")
     (tmp_path / "taken.mcap").write_bytes(b"x")

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.coverage.space import MissionSpace, grid, polygon_area
+from agents.coverage.space import MissionSpace, grid
 
 
 def test_contains_with_an_obstacle_and_a_concave_boundary():
@@ -12,7 +12,6 @@ def test_contains_with_an_obstacle_and_a_concave_boundary():
     assert l_shape.contains(pts).tolist() == [True, False, True, False, False]
     g = grid(l_shape, 0.01)
     assert g.area == pytest.approx(0.75 - 0.01, abs=1e-9)
-    assert abs(polygon_area(l_shape.boundary)) == pytest.approx(0.75)
 
 
 def test_cells_within_equals_brute_force():

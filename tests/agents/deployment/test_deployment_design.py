@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
+from agents import polygon as Pg
 from agents.deployment import design as Dz
 from agents.deployment import params as P
-from agents.deployment import polygon as Pg
 
-UNIT = Pg.validate_polygon(P.UNIT_SQUARE)
+UNIT = Pg.validate_polygon(Pg.UNIT_SQUARE)
 ANCHORS = np.asarray(P.ANCHORS)
 # a skewed triplet with per-beacon covariances and an extra taken beacon near the far side
 SKEW = np.array([[0.30, 0.40], [0.52, 0.47], [0.38, 0.62]])

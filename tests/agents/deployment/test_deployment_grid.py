@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
+from agents import polygon as P
 from agents.deployment import grid as G
-from agents.deployment import polygon as P
 from agents.deployment.quality import visible_counts
 
 UNIT = [(0, 0), (1, 0), (1, 1), (0, 1)]

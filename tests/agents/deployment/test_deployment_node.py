@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
+from agents import polygon as Pg
 from agents.deployment import consensus as C
 from agents.deployment import node as N
 from agents.deployment import params as P
-from agents.deployment import polygon as Pg
 from agents.deployment.design import design_candidate
 
 
@@ -44,7 +44,7 @@ def test_three_anchors_design_three_new_beacons_over_a_lossy_radio(loss):
     assert all(s.finished for s in states)
     assert sorted((d.src, d.partner) for d in deploys) == [(0, 1), (0, 2), (1, 2)]
     a = np.asarray(P.ANCHORS)
-    poly = Pg.validate_polygon(P.UNIT_SQUARE)
+    poly = Pg.validate_polygon(Pg.UNIT_SQUARE)
     for d in deploys:
         i, j = d.src, d.partner
         k = 3 - i - j

@@ -4,7 +4,7 @@ import msgspec
 import numpy as np
 
 from agents import localization as loc
-from agents.robot import REQUEST_RETRY_TICKS, RobotBehaviour
+from agents.behaviours.path_follower import REQUEST_RETRY_TICKS, RobotBehaviour
 from bus.messages import Bearing, PositionReply, PositionRequest, Radio, Sense
 from agents import paths
 from agents import scenario as scn
@@ -73,7 +73,7 @@ def test_commands_are_the_paths_in_wheel_speeds():
     r = s.robots[0]
     for tick in (0, 15):
         result = robot.step(tick, 0, sense(tick, r.pose, odometry=(0.0, 0.0) if tick else None), [])
-        v, omega = loc.wheel_speeds_to_unicycle(*result.command, r.wheel_radius, r.axle)
+        v, omega = loc.wheel_speeds_to_unicycle(*result.actuation, r.wheel_radius, r.axle)
         expected = paths.path_command(r, tick, s.dt, result.state.pose)
         np.testing.assert_allclose([v, omega], [expected.v, expected.omega], atol=1e-12)
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from agents.beacon import BeaconBehaviour
+from agents.behaviours.position_server import BeaconBehaviour
 from bus.messages import PositionReply, PositionRequest, Radio
 from agents import scenario as scn
 
@@ -15,7 +15,7 @@ def test_answers_each_asker_once_only_when_named():
     beacon = BeaconBehaviour(scn.Beacon(id="b1", position=(0.3, 0.4), variance=0.0), run_seed=0)
     result = beacon.step(3, 0, None, [request("r1", ["b1", "b2"]), request("r2", ["b2"]), request("r1", ["b1"], 1)])
     assert result.transmit == [("r1", PositionReply(position=(0.3, 0.4), variance=0.0))]
-    assert result.command is None and result.state is None  # its belief is published at tick 0 only
+    assert result.actuation is None and result.state is None  # its belief is published at tick 0 only
     state = beacon.step(0, 0, None, []).state
     assert state.kind == "beacon" and state.pose == [0.3, 0.4] and state.covariance == [[0.0, 0.0], [0.0, 0.0]]
 

@@ -1,11 +1,27 @@
 """Polygonal mission spaces Omega: validation, membership, sampling.
 
-Polygons are `(K, 2)` arrays of vertices (not repeating the first), returned counter-clockwise.
+The one polygon module of the agents: the scenario's mission, the deployment experiments'
+Omega and the coverage mission space (boundary and obstacles) all use it.
+
+Polygons are `(K, 2)` arrays of vertices (not repeating the first); `validate_polygon` returns
+them counter-clockwise.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+UNIT_SQUARE: tuple[tuple[float, float], ...] = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
+"""The unit square, m: the experiments' mission space (thesis §6.3 for coverage) and the scenario's default mission."""
+
+
+def _vertices(vertices, name: str) -> np.ndarray:
+    p = np.asarray(vertices, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
+        raise ValueError(f"{name}: needs at least 3 vertices as a (K, 2) array, got shape {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError(f"{name}: vertices must be finite")
+    return p
 
 
 def validate_polygon(vertices, name: str = "polygon") -> np.ndarray:
@@ -14,11 +30,7 @@ def validate_polygon(vertices, name: str = "polygon") -> np.ndarray:
     Raises ValueError naming `name` for fewer than 3 vertices, non-finite coordinates, zero
     area, repeated vertices or crossing edges.
     """
-    p = np.asarray(vertices, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
-        raise ValueError(f"{name}: needs at least 3 vertices as a (K, 2) array, got shape {p.shape}")
-    if not np.isfinite(p).all():
-        raise ValueError(f"{name}: vertices must be finite")
+    p = _vertices(vertices, name)
     k = len(p)
     edges = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
     if np.any(edges <= 0):
@@ -30,13 +42,28 @@ def validate_polygon(vertices, name: str = "polygon") -> np.ndarray:
                 continue  # adjacent edges share a vertex
             if _segments_intersect(a, b, p[j], p[(j + 1) % k]):
                 raise ValueError(f"{name}: not simple (edge {i} crosses edge {j})")
-    signed = _signed_area(p)
+    signed = signed_area(p)
     if abs(signed) <= 1e-12 * max(1.0, float(np.ptp(p)) ** 2):
         raise ValueError(f"{name}: zero area")
     return p if signed > 0 else p[::-1].copy()
 
 
-def _signed_area(p: np.ndarray) -> float:
+def as_vertices(vertices, name: str = "polygon") -> np.ndarray:
+    """Check that `vertices` are at least 3 finite points enclosing a non-zero area; `(K, 2)`.
+
+    Looser than `validate_polygon`, for the coverage mission space (boundary and obstacles,
+    thesis Sec. 5.3.4): the vertices are returned in their given order, simplicity is not checked
+    and only an exactly zero area is refused. Raises ValueError naming `name`.
+    """
+    p = _vertices(vertices, name)
+    if abs(signed_area(p)) <= 0.0:
+        raise ValueError(f"{name}: zero area")
+    return p
+
+
+def signed_area(polygon: np.ndarray) -> float:
+    """Signed shoelace area of a `(K, 2)` polygon, m^2: positive when counter-clockwise."""
+    p = np.asarray(polygon, dtype=float)
     x, y = p[:, 0], p[:, 1]
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
@@ -61,7 +88,7 @@ def _segments_intersect(a, b, c, d) -> bool:
 
 def area(polygon: np.ndarray) -> float:
     """Area of a (validated) polygon, m^2."""
-    return abs(_signed_area(np.asarray(polygon, dtype=float)))
+    return abs(signed_area(polygon))
 
 
 def distance_to_boundary(polygon: np.ndarray, points) -> np.ndarray:
@@ -77,10 +104,11 @@ def distance_to_boundary(polygon: np.ndarray, points) -> np.ndarray:
     return np.min(np.linalg.norm(pts[..., None, :] - closest, axis=-1), axis=-1)
 
 
-def contains(polygon: np.ndarray, points, tolerance: float = 1e-12) -> np.ndarray:
-    """Whether each of `points (..., 2)` lies inside the polygon or on its boundary, `(...)` bool.
+def inside(polygon: np.ndarray, points) -> np.ndarray:
+    """Even-odd ray casting: whether each of `points (..., 2)` is inside the polygon, `(...)` bool.
 
-    Even-odd ray casting; points within `tolerance` of an edge count as inside.
+    A point on the boundary may fall either way (use `contains` to count it in); the coverage
+    grid relies on exactly this test, so its free cells do not move.
     """
     poly = np.asarray(polygon, dtype=float)
     pts = np.asarray(points, dtype=float)
@@ -90,8 +118,15 @@ def contains(polygon: np.ndarray, points, tolerance: float = 1e-12) -> np.ndarra
     straddles = (y0 > y) != (y1 > y)
     with np.errstate(divide="ignore", invalid="ignore"):
         x_cross = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    inside = np.count_nonzero(straddles & (x < x_cross), axis=-1) % 2 == 1
-    return inside | (distance_to_boundary(poly, pts) <= tolerance)
+    return np.count_nonzero(straddles & (x < x_cross), axis=-1) % 2 == 1
+
+
+def contains(polygon: np.ndarray, points, tolerance: float = 1e-12) -> np.ndarray:
+    """Whether each of `points (..., 2)` lies inside the polygon or on its boundary, `(...)` bool.
+
+    Even-odd ray casting; points within `tolerance` of an edge count as inside.
+    """
+    return inside(polygon, points) | (distance_to_boundary(polygon, points) <= tolerance)
 
 
 def sample(polygon: np.ndarray, per_side: int) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The robot process: localization over the bus and path following.
+"""``path_follower``: a robot that localizes over the radio and follows its path (the default robot).
 
 :class:`RobotBehaviour` is the per-tick logic (no I/O): it asks the beacons it sees for their
 positions (a :class:`~bus.messages.PositionRequest` to each; the beacons in radio range answer
@@ -6,8 +6,7 @@ with a :class:`~bus.messages.PositionReply`, which it caches), predicts its EKF 
 world's odometry, triangulates the world's bearings with ToTal (``agents.localization.localize``)
 when it knows >= 3 of the beacons it sees and the filter's own covariance exceeds the
 scenario's trigger, fuses the fix, publishes its estimated pose + covariance and commands wheel
-speeds for its path (``launcher.scenario.path_command`` on its estimated pose).
-:func:`main` runs it as an agent process (:func:`bus.lockstep.run_agent`).
+speeds for its path (:func:`agents.paths.path_command` on its estimated pose).
 """
 
 from __future__ import annotations
@@ -15,11 +14,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from agents import behaviours, paths
 from agents import localization as loc
-from agents import paths
+from agents import scenario as scn
 from bus import lockstep
 from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
-from agents import scenario as scn
+
+
+class PathFollower(behaviours.NoParams, tag_field="kind", tag="path_follower"):
+    """No parameters: the path, noises and ``localize`` are the robot's scenario keys."""
 
 #: Ticks a robot waits for replies before it asks again for a beacon it sees but does not know;
 #: doubled after each unanswered request (a beacon seen beyond radio range never answers).
@@ -34,9 +37,6 @@ INITIAL_VARIANCE = 1e-6
 
 class RobotBehaviour:
     """One robot's per-tick logic; ``step`` is a function of its inputs and its own past only."""
-
-    kind = "robot"
-    needs_sense = True
 
     def __init__(self, robot: scn.Robot, s: scn.Scenario) -> None:
         self.robot = robot
@@ -113,10 +113,16 @@ class RobotBehaviour:
             updated=updated,
             known_beacons=len(self.known),
         )
-        return lockstep.StepResult(command=(float(w_right), float(w_left)), transmit=transmit, state=state)
+        return lockstep.StepResult(actuation=(float(w_right), float(w_left)), transmit=transmit, state=state)
 
 
-def main(connect: str, run: str, s: scn.Scenario, robot_id: str) -> None:
-    """Body of one robot process."""
-    robot = next(r for r in s.robots if r.id == robot_id)
-    lockstep.serve(connect, run, robot_id, RobotBehaviour(robot, s), s.seed)
+behaviours.register(behaviours.BehaviourSpec(
+    name="path_follower",
+    params=PathFollower,
+    factory=RobotBehaviour,
+    kinds=("robot",),
+    bodies=(PositionRequest,),
+    sensors=("odometry", "bearings"),
+    every_tick=True,
+    body="unicycle",
+))

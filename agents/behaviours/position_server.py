@@ -1,25 +1,27 @@
-"""The beacon process: answers position requests over the radio with its belief and variance.
+"""``position_server``: a beacon that answers position requests over the radio (the default beacon).
 
 A beacon's belief of its own position is its true position plus one draw of its isotropic
 position noise (variance from the scenario) from its own RNG, so robots triangulate with the
 imperfect positions the thesis assumes (sigma_B^2, Sec. 3.4) while the world's bearings use the
-true ones. :class:`BeaconBehaviour` is the per-tick logic; :func:`main` the process.
+true ones. Woken only by the radio: it costs nothing in a tick nobody asks it anything.
 """
 
 from __future__ import annotations
 
 import math
 
+from agents import behaviours
+from agents import scenario as scn
 from bus import lockstep
 from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
-from agents import scenario as scn
+
+
+class PositionServer(behaviours.NoParams, tag_field="kind", tag="position_server"):
+    """No parameters: the beacon's variance is its scenario ``variance``."""
 
 
 class BeaconBehaviour:
     """One beacon's per-tick logic: answer each delivered request naming it, publish its belief at tick 0."""
-
-    kind = "beacon"
-    needs_sense = False
 
     def __init__(self, beacon: scn.Beacon, run_seed: int) -> None:
         self.beacon = beacon
@@ -47,7 +49,11 @@ class BeaconBehaviour:
         return lockstep.StepResult(transmit=[(src, reply) for src in askers], state=state)
 
 
-def main(connect: str, run: str, s: scn.Scenario, beacon_id: str) -> None:
-    """Body of one beacon process."""
-    beacon = next(b for b in s.beacons if b.id == beacon_id)
-    lockstep.serve(connect, run, beacon_id, BeaconBehaviour(beacon, s.seed), s.seed)
+behaviours.register(behaviours.BehaviourSpec(
+    name="position_server",
+    params=PositionServer,
+    factory=lambda agent, s: BeaconBehaviour(agent, s.seed),
+    kinds=("beacon",),
+    bodies=(PositionRequest, PositionReply),
+    body="static",
+))

@@ -1,0 +1,172 @@
+"""The world: ground truth and simulated time.
+
+:class:`World` is the pure part (numpy in, numpy out, its own seeded RNG): the agents and their
+true poses, moved by their body models (:mod:`agents.world.bodies`), read by sensor models
+(:mod:`agents.world.sensors`), and the link table of each tick (:class:`bus.channel.LinkModel`).
+The agent set may grow (spawned agents join) and shrink (agents leave) between ticks; every
+array is keyed by the agents' ids in join order. :mod:`agents.world.clock` runs the lockstep
+protocol over it; :mod:`agents.world.process` is the world's OS process.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agents import behaviours
+from agents import scenario as scn
+from agents.world import bodies, sensors
+from bus import channel, lockstep
+from bus.messages import Links, Sense, Truth
+
+
+@dataclass
+class WorldAgent:
+    """What the world knows of one agent: its scenario Struct, kind, behaviour, body, sensors."""
+
+    id: str
+    kind: str
+    spec: Any
+    behaviour: behaviours.BehaviourSpec
+    body: str
+    joined: int  # the tick it joined (0 for the scenario's agents)
+
+    @property
+    def sensors(self) -> tuple[str, ...]:
+        return self.behaviour.sensors
+
+
+class World:
+    """Ground truth of one run, advanced one tick at a time; all randomness from the world's RNG."""
+
+    def __init__(self, s: scn.Scenario) -> None:
+        s = scn.with_behaviours(s)
+        self.scenario = s
+        self.rng = lockstep.rng(s.seed, "world")
+        self.ids: list[str] = []
+        self.index: dict[str, int] = {}
+        self.agents: dict[str, WorldAgent] = {}
+        self.poses = np.zeros((0, 3))
+        self.executed = np.zeros((0, 2))
+        self.actuations = np.zeros((0, 2))
+        self.tick = 0
+        for b in s.beacons:
+            self.add(b, "beacon")
+        for r in s.robots:
+            self.add(r, "robot")
+        self.link_model = channel.LinkModel(s.radio, s.dt, self.rng)
+        self.update_links()
+
+    # ------------------------------------------------------------------ the agent set
+
+    def add(self, spec: Any, kind: str, pose: Sequence[float] | None = None) -> WorldAgent:
+        """Add agent ``spec`` (a ``Beacon`` / ``Robot`` with its behaviour resolved) at the
+        current tick; ``pose`` (3,) overrides the spec's position/pose."""
+        if spec.id in self.agents:
+            raise ValueError(f"agent {spec.id!r} is already in the world")
+        behaviour = behaviours.get(spec.behaviour.__struct_config__.tag)
+        body = "static" if kind == "beacon" else spec.body
+        if pose is None:
+            pose = (*spec.position, 0.0) if kind == "beacon" else spec.pose
+        agent = WorldAgent(spec.id, kind, spec, behaviour, body, self.tick)
+        self.agents[spec.id] = agent
+        self.index[spec.id] = len(self.ids)
+        self.ids.append(spec.id)
+        self.poses = np.concatenate([self.poses, np.asarray(pose, dtype=float).reshape(1, 3)])
+        self.executed = np.concatenate([self.executed, np.zeros((1, 2))])
+        self.actuations = np.concatenate([self.actuations, np.zeros((1, 2))])
+        return agent
+
+    def remove(self, agent_id: str) -> None:
+        """Take ``agent_id`` out of the world (it left)."""
+        i = self.index.pop(agent_id)
+        del self.agents[agent_id]
+        self.ids.pop(i)
+        self.poses = np.delete(self.poses, i, axis=0)
+        self.executed = np.delete(self.executed, i, axis=0)
+        self.actuations = np.delete(self.actuations, i, axis=0)
+        self.index = {a: k for k, a in enumerate(self.ids)}
+
+    def update_links(self) -> None:
+        """The link table of the current tick for the current agent set (once per tick)."""
+        self.table = self.link_model.step(self.tick, self.ids, self.positions())
+
+    def landmarks(self) -> list[int]:
+        """Indices of the beacons (what bearing sensors see)."""
+        return [i for i, a in enumerate(self.ids) if self.agents[a].kind == "beacon"]
+
+    # ------------------------------------------------------------------ truth
+
+    def actuate(self, actuations: Mapping[str, Sequence[float] | None]) -> None:
+        """Set what each agent in ``actuations`` executes from now on (None: stand still)."""
+        for agent, value in actuations.items():
+            i = self.index.get(agent)
+            if i is not None:
+                a = np.zeros(2) if value is None else np.asarray(value, dtype=float)[:2]
+                self.actuations[i, : len(a)] = a
+                self.actuations[i, len(a):] = 0.0
+
+    def advance(self) -> None:
+        """Tick k -> k+1: every body model moves its agents (the link table is
+        :meth:`update_links`'s, once joins and leaves are applied)."""
+        dt = self.scenario.dt
+        for name, advance in bodies.MODELS.items():
+            group = [i for i, a in enumerate(self.ids) if self.agents[a].body == name]
+            if name == "static" or not group:
+                continue
+            specs = [self.agents[self.ids[i]].spec for i in group]
+            poses, executed = advance(self.poses[group], self.actuations[group], specs, dt, self.rng)
+            self.poses[group] = poses
+            self.executed[group] = executed
+        self.tick += 1
+
+    def positions(self) -> np.ndarray:
+        """Positions (N, 2) of every agent, in :attr:`ids` order."""
+        return self.poses[:, :2]
+
+    def truth(self, sim_ns: int, first: set[str] | frozenset[str] = frozenset()) -> list[Truth]:
+        """Ground truth of every moving agent, and of the static ones in ``first`` (their first tick)."""
+        return [
+            Truth(sim_ns=sim_ns, tick=self.tick, id=a, pose=tuple(float(c) for c in self.poses[i]))  # type: ignore[arg-type]
+            for i, a in enumerate(self.ids)
+            if self.agents[a].body != "static" or a in first
+        ]
+
+    # ------------------------------------------------------------------ sensing
+
+    def sense(self, sim_ns: int, readers: Sequence[str]) -> list[Sense]:
+        """The readings of ``readers`` (agents with sensors), each sensor model in turn."""
+        fields: dict[str, dict[str, Any]] = {a: {} for a in readers}
+        for name, read in sensors.MODELS.items():
+            group = [self.index[a] for a in readers if name in self.agents[a].sensors]
+            if not group:
+                continue
+            for i, values in zip(group, read(self, group)):
+                fields[self.ids[i]].update(values)
+        return [Sense(sim_ns=sim_ns, tick=self.tick, agent=a, **fields[a]) for a in readers]
+
+    # ------------------------------------------------------------------ radio links
+
+    def hearers(self, sender: str) -> list[str]:
+        """The agents in radio range of ``sender`` at this tick."""
+        return self.table.hearers(sender) if sender in self.index else []
+
+    def link_rows(
+        self, pending: Mapping[str, Sequence[tuple[str, int]]], sim_ns: int, final: bool = False
+    ) -> dict[str, Links]:
+        """``links/<receiver>`` rows of this tick: for each receiver in ``pending`` (receiver ->
+        transmissions ``[(src, seq), ...]`` to decide, possibly none), those transmissions in
+        canonical order and the links to their senders in radio range (the others are out of range)."""
+        out: dict[str, Links] = {}
+        for receiver in sorted(pending):
+            messages = sorted(set(pending[receiver]))
+            if not messages:
+                out[receiver] = Links(sim_ns=sim_ns, tick=self.tick, agent=receiver, messages=[], links={}, final=final)
+                continue
+            row = self.table[receiver]
+            links = {src: row[src] for src in sorted({src for src, _ in messages}) if src in row}
+            out[receiver] = Links(sim_ns=sim_ns, tick=self.tick, agent=receiver, messages=messages, links=links, final=final)
+        return out

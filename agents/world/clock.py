@@ -1,0 +1,279 @@
+"""The world's side of the lockstep protocol, as a state machine over a transport.
+
+:class:`Clock` owns simulated time. Tick k: apply the actuations of tick k-1 (the body models),
+let the agents that asked to leave go (``leave/<agent>``), add the agents spawned at k-1
+(``join/<agent>``; the launcher starts their processes), wait for their ``hello``, then send
+each expected agent its ``links`` row and its sense reading, the truth, and ``Tick(k)``; wait for
+the ``Done(k)`` of every expected agent. Expected at k: agents woken every tick, agents with
+radio messages to decide, agents whose timer or delayed message falls due, agents at their first
+tick, and everyone at the last tick. A broadcast is to be decided only by the agents in radio
+range of its sender (the link table of the tick it is decided at).
+
+Nothing here reads a clock itself: the driver passes ``now`` (wall seconds) to :meth:`Clock.poll`,
+and it only bounds how long the clock waits for a ``hello`` or a ``Done`` before it records the
+agent as ``stalled``, or for a vanished agent's ``Done`` before it records it as ``crashed``.
+Those are the only wall-clock decisions, and each is recorded on ``control/*``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import msgspec
+
+from agents import scenario as scn
+from agents.world import World
+from bus import keys
+from bus.messages import Control, Done, Hello, Join, Leave, Spawn, Stats, Tick
+
+#: Wall seconds the world waits for one tick's ``Done`` messages before declaring the laggards stalled.
+STALL_S = 60.0
+#: Wall seconds the world waits for every agent's ``Hello`` before it starts without the missing ones.
+HELLO_S = 120.0
+#: Wall seconds a vanished liveliness token waits for that agent's ``Done`` before the agent is
+#: called crashed. An agent that finishes the last tick publishes ``Done`` and exits; its token's
+#: end reaches the world on another path than the ``Done`` sample and can overtake it (seen under
+#: CPU load), so a vanished token alone is not yet a crash.
+VANISH_GRACE_S = 5.0
+
+
+class Clock:
+    """Lockstep time over ``transport`` for the world of scenario ``s``.
+
+    Call :meth:`start` once, feed every inbound sample to :meth:`take` and call :meth:`poll`
+    (with the wall time) until :attr:`over`. ``vanished(agent)`` reports a lost liveliness token.
+    ``pace(tick)`` is called before a tick is announced (``--realtime`` sleeps there).
+    """
+
+    def __init__(self, s: scn.Scenario, transport: Any, *, stall_s: float = STALL_S, hello_s: float = HELLO_S,
+                 pace: Callable[[int], None] | None = None) -> None:
+        self.s = s
+        self.t = transport
+        self.world = World(s)
+        self.stall_s = stall_s
+        self.hello_s = hello_s
+        self.pace = pace
+        self.last = scn.n_ticks(s)
+        self.tick = 0
+        self.sim_ns = 0
+        self.live: list[str] = list(self.world.ids)
+        self.ever: set[str] = set(self.live)  # every id ever used: a spawn may not reuse one
+        self.hello: set[str] = set()
+        self.awaiting: set[str] = set(self.live)  # hello needed before the next announcement
+        self.joined: set[str] = set(self.live)  # agents at their first tick
+        self.done: dict[str, Done] = {}
+        self.expected: list[str] = []
+        self.outbox: list[tuple[str, int, str]] = []  # (src, seq, dst) sent at the previous tick
+        self.wake: dict[str, int] = {}
+        self.gone: set[str] = set()
+        self.vanished_at: dict[str, float] = {}
+        self.phase = "hello"  # "hello" -> "done" -> ("hello" | "over")
+        self.since = 0.0  # wall time the current wait began (set by poll)
+        self._since_set = False
+        self.over = False
+
+    # ------------------------------------------------------------------ wiring
+
+    def start(self) -> None:
+        self.t.subscribe(keys.wildcard(self.t.run, keys.DONE))
+        self.t.subscribe(keys.wildcard(self.t.run, keys.HELLO))
+        self.t.publish(keys.HELLO, "world", Hello(sim_ns=0, id="world", kind="world", pid=_pid()))
+        self.t.declare_alive("world")
+
+    def take(self, key: str, payload: bytes) -> None:
+        try:
+            _, kind, name = keys.split(key)
+        except ValueError:
+            return
+        if kind == keys.HELLO:
+            if name in self.world.agents:
+                self.hello.add(name)
+        elif kind == keys.DONE:
+            message = self.t.decode(payload, Done, key)
+            if message is not None and message.tick == self.tick and message.agent == name and self.phase == "done":
+                self.done[name] = message
+
+    def vanished(self, agent: str) -> None:
+        """The liveliness token of ``agent`` is gone (the driver's watcher)."""
+        if agent in self.world.agents:
+            self.gone.add(agent)
+
+    def _control(self, verb: str, agent: str, detail: str) -> None:
+        self.t.publish(keys.CONTROL, verb, Control(sim_ns=self.sim_ns, verb=verb, process=agent, detail=detail))
+
+    def _drop(self, agent: str) -> None:
+        """``agent`` no longer takes part (crashed or stalled); its body stays where it is."""
+        if agent in self.live:
+            self.live.remove(agent)
+        self.world.actuate({agent: None})
+        self.awaiting.discard(agent)
+
+    # ------------------------------------------------------------------ the state machine
+
+    def poll(self, now: float = 0.0) -> bool:
+        """Make every step of progress possible now; True if anything happened."""
+        progressed = False
+        if not self._since_set:
+            self.since, self._since_set = now, True
+        while not self.over:
+            if self.phase == "hello":
+                missing = self.awaiting - self.hello
+                if missing and now - self.since <= self.hello_s:
+                    break
+                for agent in sorted(missing):
+                    self._drop(agent)
+                    self._control("stalled", agent, "no hello")
+                self.awaiting.clear()
+                self._announce()
+                self.phase, self.since = "done", now
+            else:
+                self._crashes(now)
+                waiting = [a for a in self.expected if a in self.live and a not in self.done]
+                if waiting and now - self.since > self.stall_s:
+                    for agent in waiting:
+                        self._drop(agent)
+                        self._control("stalled", agent, f"no done for tick {self.tick} within {self.stall_s} s")
+                    waiting = []
+                if waiting:
+                    break
+                self._finish()
+                self.since = now
+            progressed = True
+        return progressed
+
+    def _crashes(self, now: float) -> None:
+        for agent in sorted(self.gone):
+            if agent not in self.live:
+                self.gone.discard(agent)
+                continue
+            self.vanished_at.setdefault(agent, now)
+            if agent not in self.done and now - self.vanished_at[agent] > VANISH_GRACE_S:
+                self._drop(agent)
+                self.gone.discard(agent)
+                self.vanished_at.pop(agent, None)
+                self._control("crashed", agent, f"liveliness lost at tick {self.tick}")
+
+    def _announce(self) -> None:
+        """Publish tick ``self.tick``: rows, readings, truth, then the Tick itself."""
+        w, tick = self.world, self.tick
+        if self.pace is not None and tick > 0:
+            self.pace(tick)
+        self.sim_ns = sim_ns = scn.tick_time_ns(self.s, tick)
+        final = tick >= self.last
+        live = set(self.live)
+        # What each receiver decides now: unicasts to their addressee, broadcasts to the agents in
+        # range of the sender now; an agent that joined at this tick was not there to hear them.
+        pending: dict[str, list[tuple[str, int]]] = {}
+        hearers: dict[str, list[str]] = {}
+        for src, seq, dst in self.outbox:
+            if dst == "*":
+                if src not in hearers:
+                    hearers[src] = [a for a in w.hearers(src) if a in live and a not in self.joined]
+                receivers = hearers[src]
+            else:
+                receivers = [dst] if dst in live and dst != src and dst not in self.joined else []
+            for receiver in receivers:
+                pending.setdefault(receiver, []).append((src, seq))
+        self.outbox = []
+        if tick == 0 or final:
+            expected = list(self.live)
+        else:
+            expected = [
+                a for a in self.live
+                if w.agents[a].behaviour.every_tick or a in pending or a in self.joined or self.wake.get(a, tick + 1) <= tick
+            ]
+        sensed = [a for a in expected if w.agents[a].sensors]
+        sensed_set = set(sensed)
+        # An agent without sensors is woken by its row, so it gets one even with nothing to decide.
+        wanted = {a: pending.get(a, []) for a in expected if a not in sensed_set or pending.get(a)}
+        rows = w.link_rows(wanted, sim_ns, final)
+        for receiver, row in rows.items():
+            self.t.publish(keys.LINKS, receiver, row)
+        for message in w.sense(sim_ns, sensed):
+            message = msgspec.structs.replace(message, row=message.agent in rows, final=final)
+            self.t.publish(keys.SENSE, message.agent, message)
+        for message in w.truth(sim_ns, self.joined):
+            self.t.publish(keys.TRUTH, message.id, message)
+        self.joined = set()
+        self.expected = sorted(expected)
+        self.done = {}
+        self.t.publish(keys.CLOCK, None, Tick(sim_ns=sim_ns, tick=tick, expected=self.expected, rows=list(rows), final=final))
+
+    def _finish(self) -> None:
+        """Every expected Done of this tick is in: take them, then start the next tick (or end)."""
+        w, tick = self.world, self.tick
+        final = tick >= self.last
+        spawns: list[tuple[str, Spawn]] = []
+        leaving: list[str] = []
+        for agent, message in sorted(self.done.items()):
+            self.outbox.extend((agent, seq, dst) for seq, dst in message.sent)
+            if message.wake is not None:
+                self.wake[agent] = message.wake
+            else:
+                self.wake.pop(agent, None)
+            w.actuate({agent: message.actuation})
+            spawns.extend((agent, spawn) for spawn in message.spawn)
+            if message.leave:
+                leaving.append(agent)
+        if final:
+            # Release the agents only now: one that left before its Done was taken could be
+            # recorded as crashed (its token's end overtaking its Done).
+            self.t.publish(keys.CONTROL, "end", Control(sim_ns=self.sim_ns, verb="end", process="world"))
+            self.over = True
+            return
+        for agent in leaving:
+            self.t.publish(keys.LEAVE, agent, Leave(sim_ns=self.sim_ns, tick=tick, id=agent))
+        w.advance()
+        self.tick = tick + 1
+        self.sim_ns = scn.tick_time_ns(self.s, self.tick)
+        for agent in leaving:
+            self._drop(agent)
+            self.wake.pop(agent, None)
+            w.remove(agent)
+        for parent, spawn in spawns:
+            self._join(parent, spawn)
+        w.update_links()
+        self.phase = "hello"
+
+    def _join(self, parent: str, spawn: Spawn) -> None:
+        """Add ``parent``'s spawned agent at this tick, or refuse it (recorded, the run goes on)."""
+        w = self.world
+        spec = dict(spawn.spec)
+        spec["id"] = spawn.id
+        if spawn.here and parent in w.index:
+            x, y, theta = (float(c) for c in w.poses[w.index[parent]])
+            if spawn.kind == "beacon":
+                spec["position"] = [x, y]
+            else:
+                spec["pose"] = [x, y, theta]
+        try:
+            if spawn.id in self.ever:
+                raise scn.ScenarioError(f"{spawn.id}: id: agent id {spawn.id!r} is taken")
+            keys.check_name(spawn.id, "agent id")
+            agent = scn.agent(spawn.kind, spec, source=spawn.id)
+            where = agent.position if spawn.kind == "beacon" else agent.pose[:2]
+            if not bool(scn.mission_contains(self.s, where)):
+                raise scn.ScenarioError(f"{spawn.id}: position: {list(where)} is outside the mission polygon")
+        except (scn.ScenarioError, ValueError) as exc:
+            self._control("refused", parent, str(exc))
+            return
+        self.ever.add(agent.id)
+        added = w.add(agent, spawn.kind)
+        self.live.append(agent.id)
+        self.awaiting.add(agent.id)
+        self.joined.add(agent.id)
+        pose = tuple(float(c) for c in w.poses[w.index[agent.id]])
+        self.t.publish(keys.JOIN, agent.id, Join(
+            sim_ns=self.sim_ns, tick=self.tick, id=agent.id, kind=spawn.kind, behaviour=added.behaviour.name,  # type: ignore[arg-type]
+            parent=parent, spec=msgspec.to_builtins(agent), pose=pose,  # type: ignore[arg-type]
+        ))
+
+    def stats(self) -> Stats:
+        return Stats(sim_ns=self.sim_ns, process="world", published=self.t.published(), malformed=self.t.malformed)
+
+
+def _pid() -> int:
+    import os
+
+    return os.getpid()

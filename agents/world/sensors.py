@@ -1,0 +1,77 @@
+"""Sensor models: what the world measures for an agent at a tick, from the ground truth.
+
+Each model reads for a group of agents at once (the readers: the agents woken at this tick
+whose behaviour needs the sensor) and fills fields of their :class:`bus.messages.Sense`. Noise
+comes from the world's RNG in one fixed-shape draw per model and tick, in reader order.
+
+- ``odometry``: the executed ``(v, omega)`` of the last step + N(0, speed_noise),
+  N(0, turn_noise) (the reader's ``Robot`` noises); none at an agent's first tick.
+- ``bearings``: the bearing (reader frame, counter-clockwise) to every beacon within
+  ``sensors.range`` and ``|bearing| <= sensors.fov / 2``, + N(0, sensors.bearing_var), sorted
+  by beacon id; a beacon does not see itself.
+- ``pose``: the true pose (a perfect positioning sensor, for runs without localization error).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from agents.localization import bearings_to, wrap_angle
+from bus.messages import Bearing
+
+
+def read_odometry(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
+    """``odometry`` of each reader (indices into ``world.ids``)."""
+    noise = world.rng.standard_normal((len(readers), 2))
+    out = []
+    for k, i in enumerate(readers):
+        agent = world.agents[world.ids[i]]
+        if world.tick <= agent.joined:
+            out.append({})
+            continue
+        v, omega = world.executed[i]
+        spec = agent.spec
+        out.append({"odometry": (
+            float(v + noise[k, 0] * math.sqrt(getattr(spec, "speed_noise", 0.0))),
+            float(omega + noise[k, 1] * math.sqrt(getattr(spec, "turn_noise", 0.0))),
+        )})
+    return out
+
+
+def read_bearings(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
+    """``bearings`` of each reader to the beacons (``world.landmarks()``)."""
+    sensors = world.scenario.sensors
+    landmarks = world.landmarks()
+    ids = [world.ids[j] for j in landmarks]
+    poses = world.poses[list(readers)] if len(readers) else np.zeros((0, 3))
+    marks = world.poses[landmarks, :2] if len(landmarks) else np.zeros((0, 2))
+    n, m = len(readers), len(landmarks)
+    true = bearings_to(poses, np.broadcast_to(marks, (n, m, 2)))
+    distances = np.hypot(marks[None, :, 0] - poses[:, None, 0], marks[None, :, 1] - poses[:, None, 1])
+    visible = (distances <= sensors.range) & (np.abs(true) <= sensors.fov / 2.0 + 1e-12)
+    if n and m:
+        visible &= np.asarray(readers)[:, None] != np.asarray(landmarks)[None, :]
+    measured = wrap_angle(true + world.rng.standard_normal((n, m)) * math.sqrt(sensors.bearing_var)).tolist()
+    order = sorted(range(m), key=lambda j: ids[j])
+    return [
+        {"bearings": [Bearing(beacon=ids[j], angle=measured[k][j]) for j in order if visible[k, j]]}
+        for k in range(n)
+    ]
+
+
+def read_pose(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
+    """``pose``: the true pose of each reader."""
+    return [{"pose": tuple(float(c) for c in world.poses[i])} for i in readers]
+
+
+#: Sensor model name -> read function (the names of :data:`agents.behaviours.SENSORS`), in the
+#: order the world reads them (the order of the RNG draws).
+MODELS = {
+    "odometry": read_odometry,
+    "bearings": read_bearings,
+    "pose": read_pose,
+}

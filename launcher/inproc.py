@@ -1,0 +1,148 @@
+"""``swarm run --inproc``: one run with every process inside this one, on :mod:`bus.inproc`.
+
+The same protocol cores as the multi-process run — the world's :class:`agents.world.clock.Clock`
+and one :class:`bus.lockstep.AgentCore` per agent, built by :func:`agents.agent.core` — on the
+in-process hub instead of Zenoh, recorded by the recorder's own :class:`recordings.recorder.Sink`.
+Same scenario and seed give the same recording digest as the multi-process run (tested): the
+protocol never lets arrival order or the wall clock into a computation. Agents spawned at run
+time are built as they join. Use it for fast protocol tests, for sweeps and for thousands of
+agents on one core; use the multi-process run for what only processes show (crashes, load).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from agents import agent as agent_entry
+from agents import scenario as scn
+from agents.world.clock import Clock
+from bus import keys, messages
+from bus.inproc import Hub
+from launcher.runner import RunResult, metadata, run_id
+from recordings.recorder import Sink
+from recordings.writer import RecordingWriter
+
+
+class _ClockOwner:
+    """The clock as a hub owner: no wall clock in-process (no process can stall or vanish)."""
+
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+        self.take = clock.take
+
+    def poll(self) -> bool:
+        return self.clock.poll(0.0)
+
+
+def execute_inproc(
+    s: scn.Scenario,
+    out: Path,
+    *,
+    realtime: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> RunResult:
+    """Run scenario ``s`` in this process, recording to ``out`` (see the module docstring)."""
+    s = scn.with_behaviours(s)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.is_file():
+        out.unlink()
+    run = run_id(s)
+    t0 = time.monotonic()
+    writer = RecordingWriter(out)
+    writer.add_metadata("run", {"run": run, **metadata(s, run)})
+    writer.add_attachment("scenario.toml", scn.to_toml_bytes(s), media_type="application/toml")
+    sink = Sink(writer, run)
+    hub = Hub(run, record=lambda key, payload: sink.write(key, payload, None))
+    launcher = hub.endpoint("launcher")
+    last = scn.n_ticks(s)
+    completed = -1
+    cores: dict[str, Any] = {}
+
+    def on_tick(_key: str, payload: bytes) -> None:
+        nonlocal completed
+        tick = launcher.decode(payload, messages.Tick, "clock")
+        if tick is not None:
+            completed = max(completed, tick.tick)
+            if progress is not None:
+                progress(tick.tick, last)
+
+    def start(agent: Any, kind: str, join_ns: int = 0) -> None:
+        endpoint = hub.endpoint(agent.id)
+        core = agent_entry.core(endpoint, s, agent, kind, join_ns)
+        endpoint.owner = core
+        cores[agent.id] = core
+        core.start()
+
+    def on_join(key: str, payload: bytes) -> None:
+        join = launcher.decode(payload, messages.Join, key)
+        if join is not None and join.id not in cores:
+            agent, kind = agent_entry.from_join(join)
+            start(agent, kind, join.sim_ns)
+
+    launcher.subscribe(keys.key(run, keys.CLOCK), on_tick)
+    launcher.subscribe(keys.wildcard(run, keys.JOIN), on_join)
+    launcher.publish(keys.HELLO, "launcher", messages.Hello(sim_ns=0, id="launcher", kind="launcher", pid=os.getpid()))
+
+    run_t0 = time.monotonic()
+
+    def pace(tick: int) -> None:
+        ahead = run_t0 + tick * s.dt - time.monotonic()
+        if ahead > 0:
+            time.sleep(ahead)
+
+    world = hub.endpoint("world")
+    clock = Clock(s, world, pace=pace if realtime else None)
+    world.owner = _ClockOwner(clock)
+    clock.start()
+    for agent_id in scn.agent_ids(s):
+        start(*agent_entry.find(s, agent_id))
+    alive_s = time.monotonic() - t0
+    stopped = "completed"
+    try:
+        clock.poll(0.0)
+        while not clock.over:
+            if hub.deliver() == 0 and not clock.poll(0.0):
+                waiting = [a for a in clock.expected if a in clock.live and a not in clock.done]
+                raise RuntimeError(f"in-process run stuck at tick {clock.tick} ({clock.phase}): waiting for {waiting[:5]}")
+        hub.deliver()  # the agents take control/end
+    except KeyboardInterrupt:
+        stopped = "signal"
+    finally:
+        wall_s = time.monotonic() - run_t0
+        if stopped == "completed":
+            completed = last
+        for core in cores.values():
+            core.transport.publish(keys.STATS, core.me, core.stats())
+        world.publish(keys.STATS, "world", clock.stats())
+        end_ns = scn.tick_time_ns(s, max(completed, 0))
+        launcher.publish(keys.STATS, "launcher", messages.Stats(sim_ns=end_ns, process="launcher", published=launcher.published(), malformed=launcher.malformed))
+        launcher.publish(keys.CONTROL, "stop", messages.Control(sim_ns=end_ns, verb="stop"))
+        with contextlib.suppress(Exception):
+            writer.add_metadata("recorder", sink.summary("control/stop" if stopped == "completed" else "SIGINT"))
+        writer.close()
+
+    sim_s = max(completed, 0) * s.dt
+    return RunResult(
+        path=str(out),
+        run=run,
+        agents=len(cores),
+        ticks=last,
+        completed_ticks=completed,
+        alive_s=alive_s,
+        wall_s=wall_s,
+        sim_s=sim_s,
+        rtf=sim_s / wall_s if wall_s > 0 else float("nan"),
+        stopped=stopped,
+        failures=[],
+        pids={name: os.getpid() for name in ["world", *cores]},
+        startup={"agents": alive_s},
+        routers=0,
+        joined=len(cores) - len(scn.agent_ids(s)),
+        transport="inproc",
+    )
