@@ -81,20 +81,32 @@ def _sample_memory(result: dict[str, Any], pids: dict[str, int], agent_ids: set[
         result["pss_total_mib"] = float(sum(v for v in samples.values() if v is not None)) / 1024
 
 
-def run(quick: bool = False, agents: int = 100, routers: int | None = None) -> dict[str, Any]:
+def run(quick: bool = False, agents: int = 100, routers: int | None = None, inproc: bool = False,
+        duration: float | None = None) -> dict[str, Any]:
     """Run the swarm benchmark; ``quick``: 12 agents, 2 simulated seconds, short recorder check.
 
-    ``routers``: Zenoh routers for the run (``runner.execute``'s default when None)."""
+    ``routers``: Zenoh routers for the run (``runner.execute``'s default when None). ``inproc``:
+    also run the same scenario in one process (:mod:`launcher.inproc`) first and report its RTF
+    and whether both recordings have the same digest. ``duration``: simulated seconds
+    (default 30, 2 with ``quick``)."""
     from launcher import runner
 
     if quick:
         agents = min(agents, 12)
     # Long enough that the start (every robot asking its first beacons) does not dominate.
-    duration = 2.0 if quick else 30.0
+    if duration is None:
+        duration = 2.0 if quick else 30.0
     s = swarm_scenario(agents, duration)
     result: dict[str, Any] = {"agents": len(s.beacons) + len(s.robots), "beacons": len(s.beacons), "robots": len(s.robots), "dt": s.dt, "sim_seconds": duration}
 
     with tempfile.TemporaryDirectory() as tmp:
+        if inproc:
+            from launcher.inproc import execute_inproc
+            from recordings.digest import digest
+
+            one = execute_inproc(s, Path(tmp) / "inproc.mcap")
+            result["inproc"] = {"wall_s": one.wall_s, "rtf": one.rtf, "alive_s": one.alive_s, "stopped": one.stopped,
+                                "digest": digest(Path(one.path))}
         out = Path(tmp) / "bench.mcap"
         # Memory is sampled once every agent is up (sessions open, subscriptions declared).
         agent_ids = set(scn.agent_ids(s, "beacon") + scn.agent_ids(s, "robot"))
@@ -110,6 +122,11 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None) -> d
             stopped=outcome.stopped,
             failures=len(outcome.failures),
         )
+        if inproc:
+            from recordings.digest import digest
+
+            result["digest"] = digest(out)
+            result["same_digest"] = result["digest"] == result["inproc"]["digest"]
         try:
             from recordings import inspect
 
@@ -149,6 +166,11 @@ def format_table(result: dict[str, Any]) -> str:
         ("real-time factor", fmt(result.get("rtf")) + "   target >= 1 at 300"),
         ("run ended", f"{result.get('stopped')}, {result.get('failures')} failed processes"),
     ]
+    one = result.get("inproc")
+    if isinstance(one, dict):
+        rows.append(("in one process: real-time factor", f"{fmt(one.get('rtf'))}   ({fmt(one.get('rtf', 0) / result['rtf'] if result.get('rtf') else None)}x the processes')"))
+        rows.append(("in one process: wall s / start-up s", f"{fmt(one.get('wall_s'))} / {fmt(one.get('alive_s'))}"))
+        rows.append(("same digest in one process and in processes", f"{result.get('same_digest')}   ({str(result.get('digest'))[:16]}...)"))
     if "control_published" in result:
         rows.append(("control plane published / recorded", f"{result['control_published']} / {result['control_recorded']}"))
         rows.append(("recorder msgs/s during the run", fmt(result.get("recorded_msgs_per_s_in_run"), ".0f")))

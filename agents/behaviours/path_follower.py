@@ -11,6 +11,10 @@ speeds for its path (:func:`agents.paths.path_command` on its estimated pose).
 
 from __future__ import annotations
 
+import math
+from typing import Annotated
+
+import msgspec
 
 import numpy as np
 
@@ -22,7 +26,15 @@ from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
 
 
 class PathFollower(behaviours.NoParams, tag_field="kind", tag="path_follower"):
-    """No parameters: the path, noises and ``localize`` are the robot's scenario keys."""
+    """The path, noises and ``localize`` are the robot's own scenario keys.
+
+    ``drops``: simulated times (s) at which the robot drops a beacon where it really is (a new
+    ``position_server`` agent, its own process, joining at the next tick) with position
+    variance ``drop_variance`` (m^2); one beacon per listed time, at the first tick at or after it.
+    """
+
+    drops: tuple[Annotated[float, msgspec.Meta(ge=0.0)], ...] = ()
+    drop_variance: Annotated[float, msgspec.Meta(ge=0.0)] = 1e-4
 
 #: Ticks a robot waits for replies before it asks again for a beacon it sees but does not know;
 #: doubled after each unanswered request (a beacon seen beyond radio range never answers).
@@ -41,6 +53,9 @@ class RobotBehaviour:
     def __init__(self, robot: scn.Robot, s: scn.Scenario) -> None:
         self.robot = robot
         self.scenario = s
+        self.params: PathFollower = robot.behaviour if isinstance(robot.behaviour, PathFollower) else PathFollower()
+        # ticks of the drops still to come (first tick at or after each time)
+        self.drops = sorted(max(0, math.ceil(t / s.dt - 1e-9)) for t in self.params.drops)
         self.known: dict[str, tuple[tuple[float, float], float]] = {}
         # beacon id -> (tick of the last request naming it, ticks to wait before the next one)
         self.asked: dict[str, tuple[int, int]] = {}
@@ -103,6 +118,10 @@ class RobotBehaviour:
         command = paths.path_command(self.robot, tick, self.scenario.dt, pose, self.target)
         self.target = command.target
         w_right, w_left = loc.unicycle_to_wheel_speeds(command.v, command.omega, self.robot.wheel_radius, self.robot.axle)
+        spawn = []
+        while self.drops and self.drops[0] <= tick:
+            self.drops.pop(0)
+            spawn.append(lockstep.SpawnRequest(kind="beacon", spec={"variance": self.params.drop_variance}, here=True))
         state = State(
             sim_ns=sim_ns,
             tick=tick,
@@ -113,7 +132,7 @@ class RobotBehaviour:
             updated=updated,
             known_beacons=len(self.known),
         )
-        return lockstep.StepResult(actuation=(float(w_right), float(w_left)), transmit=transmit, state=state)
+        return lockstep.StepResult(actuation=(float(w_right), float(w_left)), transmit=transmit, state=state, spawn=spawn)
 
 
 behaviours.register(behaviours.BehaviourSpec(

@@ -67,6 +67,7 @@ class Clock:
         self.outbox: list[tuple[str, int, str]] = []  # (src, seq, dst) sent at the previous tick
         self.wake: dict[str, int] = {}
         self.gone: set[str] = set()
+        self.departed: list[str] = []  # left after the previous tick; removed from the world now
         self.vanished_at: dict[str, float] = {}
         self.phase = "hello"  # "hello" -> "done" -> ("hello" | "over")
         self.since = 0.0  # wall time the current wait began (set by poll)
@@ -96,7 +97,7 @@ class Clock:
 
     def vanished(self, agent: str) -> None:
         """The liveliness token of ``agent`` is gone (the driver's watcher)."""
-        if agent in self.world.agents:
+        if agent in self.live:
             self.gone.add(agent)
 
     def _control(self, verb: str, agent: str, detail: str) -> None:
@@ -227,10 +228,14 @@ class Clock:
         w.advance()
         self.tick = tick + 1
         self.sim_ns = scn.tick_time_ns(self.s, self.tick)
+        # A leaver's body stays one more tick, so that what it sent at its last tick is decided
+        # over the links of the tick it is decided at, like every other transmission.
+        for agent in self.departed:
+            w.remove(agent)
+        self.departed = leaving
         for agent in leaving:
             self._drop(agent)
             self.wake.pop(agent, None)
-            w.remove(agent)
         for parent, spawn in spawns:
             self._join(parent, spawn)
         w.update_links()

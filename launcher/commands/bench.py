@@ -10,7 +10,7 @@ import argparse
 import importlib
 import json
 
-from launcher.commands.arguments import positive_int
+from launcher.commands.arguments import positive_float, positive_int
 
 BENCHES = {
     "localization": "agents.localization.bench",
@@ -30,6 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         sub.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
         if name == "swarm":
             sub.add_argument("--agents", type=positive_int, default=100, help="number of agents (default: 100)")
+            sub.add_argument("--inproc", action="store_true", help="also run it in one process: RTF side by side, same digest")
+            sub.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: 30; 2 with --quick)")
         sub.set_defaults(func=_run)
 
 
@@ -37,7 +39,7 @@ def _run(args: argparse.Namespace) -> int:
     module = importlib.import_module(BENCHES[args.bench])
     options = {"quick": args.quick}
     if args.bench == "swarm":
-        options["agents"] = args.agents
+        options.update(agents=args.agents, inproc=args.inproc, duration=args.duration)
     result = module.run(**options)
     print(json.dumps(result, indent=2) if args.json else module.format_table(result))
     return 0

@@ -9,7 +9,7 @@ import collections
 import numpy as np
 
 from agents import localization as loc
-from agents.robot import INITIAL_VARIANCE
+from agents.behaviours.path_follower import INITIAL_VARIANCE
 from bus.messages import PositionReply
 from agents import scenario as scn
 from recordings import reader
