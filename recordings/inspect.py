@@ -25,7 +25,7 @@ NS_PER_S = 1e9
 
 #: The kinds whose messages :func:`summarize` decodes (everything else is only counted).
 _READ = {kind: messages.message_type(kind) for kind in
-         (keys.HELLO, keys.CLOCK, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH)}
+         (keys.HELLO, keys.CLOCK, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH, keys.JOIN, keys.LEAVE)}
 
 
 def _position_errors(states: dict[tuple[str, int], list[float]], truths: dict[tuple[str, int], tuple]) -> list[float]:
@@ -44,6 +44,8 @@ def summarize(path: Path) -> dict[str, Any]:
     states: dict[tuple[str, int], list[float]] = {}
     truths: dict[tuple[str, int], tuple] = {}
     triples: list[tuple[int, str, bytes]] = []
+    joined: list[dict[str, Any]] = []
+    left: list[dict[str, Any]] = []
     sim_end = 0
     wall_start: int | None = None
     wall_end = 0
@@ -65,8 +67,12 @@ def summarize(path: Path) -> dict[str, Any]:
         except (msgspec.DecodeError, msgspec.ValidationError):
             malformed += 1
             continue
-        if isinstance(message, messages.Hello):
-            agents[message.id] = {"id": message.id, "kind": message.kind, "pid": message.pid}
+        if isinstance(message, messages.Join):
+            joined.append({"id": message.id, "tick": message.tick, "parent": message.parent, "kind": message.kind})
+        elif isinstance(message, messages.Leave):
+            left.append({"id": message.id, "tick": message.tick, "reason": message.reason})
+        elif isinstance(message, messages.Hello):
+            agents[message.id] = {"id": message.id, "kind": message.kind, "behaviour": message.behaviour, "pid": message.pid}
         elif isinstance(message, messages.Tick):
             ticks.add(message.tick)
         elif isinstance(message, messages.Radio):
@@ -90,6 +96,7 @@ def summarize(path: Path) -> dict[str, Any]:
         "file": str(path),
         "run": meta.get("run", {}),
         "agents": sorted(agents.values(), key=lambda a: a["id"]),
+        "lifecycle": {"joined": sorted(joined, key=lambda j: (j["tick"], j["id"])), "left": sorted(left, key=lambda j: (j["tick"], j["id"]))},
         "topics": dict(sorted(topics.items())),
         "messages": sum(topics.values()),
         "malformed": malformed,
@@ -125,6 +132,7 @@ def format_summary(s: dict[str, Any]) -> str:
     lines = [
         f"file           {s['file']}",
         f"agents         {len(s['agents'])} ({', '.join(f'{k} {n}' for k, n in sorted(kinds.items()))})",
+        f"joined / left  {len(s['lifecycle']['joined'])} / {len(s['lifecycle']['left'])}",
         f"ticks          {s['ticks']}   sim {s['sim_seconds']:.3f} s   wall {s['wall_seconds']:.3f} s   rtf {_fmt(s['rtf'], '.2f')}",
         f"messages       {s['messages']} on {len(s['topics'])} keys ({s['malformed']} malformed)",
         f"radio          sent {radio['sent']}, delivered {radio['delivered']}, dropped: {dropped}",

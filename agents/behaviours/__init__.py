@@ -31,9 +31,6 @@ from bus.messages import register_body
 
 #: Agent kinds: a beacon is a landmark the bearing sensors see; a robot is not.
 AGENT_KINDS = ("beacon", "robot")
-#: Body models (:mod:`agents.world.bodies`) and sensor models (:mod:`agents.world.sensors`).
-BODIES = ("static", "unicycle", "holonomic")
-SENSORS = ("odometry", "bearings", "pose")
 ENTRY_POINTS = "beaconswarm.behaviours"
 
 
@@ -75,14 +72,17 @@ def register(spec: BehaviourSpec) -> BehaviourSpec:
     Raises ``ValueError`` for a taken name, a params Struct not tagged ``kind = <name>``, or an
     unknown sensor, body model or agent kind.
     """
+    # The world's plug-in models (registered by their modules, which may import this one).
+    from agents.world import bodies, sensors
+
     config = spec.params.__struct_config__
     if config.tag_field != "kind" or config.tag != spec.name:
         raise ValueError(f"behaviour {spec.name!r}: params {spec.params.__name__} must be tagged tag_field='kind', tag={spec.name!r}")
     for sensor in spec.sensors:
-        if sensor not in SENSORS:
-            raise ValueError(f"behaviour {spec.name!r}: unknown sensor {sensor!r} (known: {', '.join(SENSORS)})")
-    if spec.body not in BODIES:
-        raise ValueError(f"behaviour {spec.name!r}: unknown body model {spec.body!r} (known: {', '.join(BODIES)})")
+        if sensor not in sensors.MODELS:
+            raise ValueError(f"behaviour {spec.name!r}: unknown sensor {sensor!r} (known: {', '.join(sensors.MODELS)})")
+    if spec.body not in bodies.MODELS:
+        raise ValueError(f"behaviour {spec.name!r}: unknown body model {spec.body!r} (known: {', '.join(bodies.MODELS)})")
     for kind in spec.kinds:
         if kind not in AGENT_KINDS:
             raise ValueError(f"behaviour {spec.name!r}: unknown agent kind {kind!r}")

@@ -108,7 +108,12 @@ def _agent_behaviour(agent: Any, kind: str, where: str, source: str) -> Any:
         raise ScenarioError(f"{source}: {where}.behaviour.{key}: {reason}") from None
     changes: dict[str, Any] = {"behaviour": params}
     if kind == "robot":
+        from agents.world import bodies
+
         body = agent.body or (spec.body if spec.body != "static" else "unicycle")
+        if body not in bodies.MODELS or body == "static":
+            known = ", ".join(repr(b) for b in bodies.MODELS if b != "static")
+            raise ScenarioError(f"{source}: {where}.body: unknown body model {body!r} for a robot (known: {known})")
         if "odometry" in spec.sensors and body != "unicycle":
             raise ScenarioError(f"{source}: {where}.body: behaviour {name!r} reads odometry, which needs body = \"unicycle\", got {body!r}")
         changes["body"] = body

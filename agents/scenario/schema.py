@@ -168,8 +168,8 @@ class Robot(_Schema):
     ``motion_turn_noise``: variances of the executed v and omega around the command (the world's
     ground truth). ``localize``: whether the robot runs ToTal + EKF (needs >= 3 beacons).
     ``behaviour``: as for a beacon (default ``path_follower``); ``body``: the body model the
-    world moves it with, ``"unicycle"`` (wheel speeds) or ``"holonomic"`` (a velocity); default
-    the behaviour's.
+    world moves it with, ``"unicycle"`` (wheel speeds), ``"holonomic"`` (a velocity) or a
+    plug-in's (:mod:`agents.world.bodies`); default the behaviour's.
     """
 
     id: str
@@ -183,7 +183,7 @@ class Robot(_Schema):
     localize: bool = True
     path: RobotPath = ThesisPath()
     behaviour: Any = None
-    body: Literal["unicycle", "holonomic"] | None = None
+    body: str | None = None
 
 
 # --------------------------------------------------------------------------- sensing, radio

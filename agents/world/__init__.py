@@ -145,7 +145,11 @@ class World:
             if not group:
                 continue
             for i, values in zip(group, read(self, group)):
-                fields[self.ids[i]].update(values)
+                into = fields[self.ids[i]]
+                readings = values.pop("readings", None)
+                into.update(values)
+                if readings:
+                    into.setdefault("readings", {}).update(readings)
         return [Sense(sim_ns=sim_ns, tick=self.tick, agent=a, **fields[a]) for a in readers]
 
     # ------------------------------------------------------------------ radio links

@@ -58,10 +58,18 @@ def advance_holonomic(poses: np.ndarray, actuations: np.ndarray, agents: Sequenc
     return out, np.stack([speed, turn], axis=-1) if len(poses) else np.zeros((0, 2))
 
 
-#: Body model name -> advance function (the names of :data:`agents.behaviours.BODIES`).
+#: Body model name -> advance function: the built-in ones, then those registered by plug-ins.
 MODELS = {
     "static": advance_static,
     "unicycle": advance_unicycle,
     "holonomic": advance_holonomic,
 }
+
+
+def register(name: str, advance: Any) -> None:
+    """Add a plug-in body model: ``advance(poses, actuations, agents, dt, rng) -> (poses, executed)``
+    with the shapes of :func:`advance_unicycle`."""
+    if name in MODELS:
+        raise ValueError(f"body model {name!r} exists already")
+    MODELS[name] = advance
 

@@ -68,10 +68,22 @@ def read_pose(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
     return [{"pose": tuple(float(c) for c in world.poses[i])} for i in readers]
 
 
-#: Sensor model name -> read function (the names of :data:`agents.behaviours.SENSORS`), in the
-#: order the world reads them (the order of the RNG draws).
+#: Sensor model name -> read function, in the order the world reads them (the order of the RNG
+#: draws): the built-in ones, then those registered by plug-ins.
 MODELS = {
     "odometry": read_odometry,
     "bearings": read_bearings,
     "pose": read_pose,
 }
+
+
+def register(name: str, read: Any) -> None:
+    """Add a plug-in sensor model: ``read(world, readers) -> [value per reader]`` (JSON-ready
+    values; the world's RNG for noise), reported in ``Sense.readings[name]``."""
+    if name in MODELS:
+        raise ValueError(f"sensor model {name!r} exists already")
+
+    def fields(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
+        return [{"readings": {name: value}} for value in read(world, readers)]
+
+    MODELS[name] = fields

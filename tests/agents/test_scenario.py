@@ -279,3 +279,31 @@ def test_canonical_bytes_round_trip_exactly(positions, variance, p, seed, dt):
     s = sc.with_behaviours(s)  # what loading does: every agent's behaviour resolved
     again = sc.loads(sc.to_toml_bytes(s))
     assert again == s and sc.to_toml_bytes(again) == sc.to_toml_bytes(s)
+
+
+ROBOT = 'name = "x"\n[[robots]]\nid = "r"\npose = [0.5, 0.5, 0]\nlocalize = false\n'
+
+
+@pytest.mark.parametrize("text, key, reason", [
+    (ROBOT + 'body = "tank"\n', "robots[0].body", "unknown body model 'tank'"),
+    (ROBOT + 'behaviour = {kind = "nope"}\n', "robots[0].behaviour.kind", "unknown behaviour 'nope' (known: "),
+    (ROBOT + 'behaviour = {kind = "path_follower", drops = [-1]}\n', "robots[0].behaviour.drops[0]", ">= 0.0"),
+    (ROBOT + 'behaviour = {kind = "path_follower", speed = 1}\n', "robots[0].behaviour.speed", "unknown key"),
+    (ROBOT + 'behaviour = {every = 1}\n', "robots[0].behaviour.kind", "required key is missing"),
+    (ROBOT + 'behaviour = "path_follower"\n', "robots[0].behaviour", "expected a table"),
+    ('name = "x"\nplugins = ["no_such_module"]\n' + ROBOT.split("\n", 1)[1], "plugins", "cannot import plugin module 'no_such_module'"),
+    ('name = "x"\n[[beacons]]\nid = "b"\nposition = [0.5, 0.5]\nbehaviour = {kind = "path_follower"}\n',
+     "beacons[0].behaviour.kind", "is for robot agents, not a beacon"),
+])
+def test_bad_behaviour_tables_name_the_key(text, key, reason):
+    with pytest.raises(ScenarioError) as caught:
+        sc.loads(text, "b.toml")
+    assert str(caught.value).startswith(f"b.toml: {key}: ") and reason in str(caught.value), str(caught.value)
+
+
+def test_behaviours_resolve_to_their_params_and_defaults():
+    s = sc.loads(ROBOT + '[robots.behaviour]\nkind = "path_follower"\ndrops = [1.5, 0.5]\n[[beacons]]\nid = "b"\nposition = [0.2, 0.2]\n')
+    (robot,), (beacon,) = s.robots, s.beacons
+    assert robot.behaviour.drops == (1.5, 0.5) and robot.body == "unicycle"
+    assert beacon.behaviour.__struct_config__.tag == "position_server"
+    assert sc.loads(sc.to_toml_bytes(s)) == s

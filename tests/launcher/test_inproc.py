@@ -14,7 +14,7 @@ import pytest
 
 from agents import scenario as sc
 from launcher.inproc import execute_inproc
-from recordings import reader
+from recordings import inspect, reader
 from recordings.digest import digest
 
 PLUGIN = Path(__file__).parents[1] / "plugins" / "ping_pong.py"
@@ -98,6 +98,9 @@ def test_leave_and_refused_spawn_are_recorded_and_the_run_goes_on(recording):
     assert ("p3", 8) in done and not [t for a, t in done if a == "p3" and t > 8]
     stats = {m.process for k, m in records if k.startswith("stats/")}
     assert stats == {"p1", "p2", "p3", "world", "launcher"}
+    summary = inspect.summarize(recording)
+    assert summary["lifecycle"] == {"joined": [], "left": [{"id": "p3", "tick": 8, "reason": "done"}]}
+    assert summary["control_plane"]["published"] == summary["control_plane"]["recorded"] > 0
 
 
 def test_same_scenario_and_seed_give_the_same_digest_in_process(tmp_path, recording):
