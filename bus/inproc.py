@@ -16,13 +16,13 @@ agent decides exactly the messages its row names, whichever way they reach it.
 from __future__ import annotations
 
 import collections
-import sys
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, TypeVar
 
 import msgspec
 
 from bus import codec, keys
+from bus.transport import decode_counted
 
 T = TypeVar("T")
 
@@ -180,12 +180,8 @@ class Endpoint:
         """Nothing to watch (see :meth:`declare_alive`)."""
 
     def decode(self, payload: bytes, message_type: type[T], key: str = "?") -> T | None:
-        try:
-            return codec.decode(payload, message_type)
-        except (codec.DecodeError, msgspec.ValidationError) as exc:
-            self.malformed += 1
-            print(f"[{self.process}] malformed message on {key}: {exc}", file=sys.stderr, flush=True)
-            return None
+        """Typed decode; a malformed payload is counted, logged to stderr and answered with ``None``."""
+        return decode_counted(self, payload, message_type, key)
 
     def fetch_radio(self, wanted: Sequence[tuple[str, int]]) -> list[tuple[str, bytes]]:
         return self.hub.fetch_radio(wanted)

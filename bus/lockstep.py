@@ -231,11 +231,9 @@ class AgentCore:
                 for k, p in t.fetch_radio(row.messages):
                     self.take(k, p)
         elif key == self._end_key or key == self._leave_key:
-            if self.final_done:
-                self.finished = True
-            elif key == self._leave_key:
-                # A leave not asked for would be a world bug; keep to the protocol and ignore it.
-                pass
+            # The release: only once this agent answered its last tick (a release before that
+            # would not be the world's, which sends it only after taking that Done).
+            self.finished = self.final_done
         else:
             message = t.decode(payload, Radio, key)
             if message is not None:

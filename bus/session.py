@@ -19,6 +19,7 @@ import msgspec
 import zenoh
 
 from bus import codec, keys
+from bus.transport import decode_counted
 
 #: Liveliness lease (ms): a hung process's token disappears after about this long. A killed one's
 #: goes at once (its TCP link closes); a shorter lease made CPU-starved processes look dead
@@ -200,16 +201,9 @@ class Bus:
         replies = self.session.get(self.key(keys.ACK, "recorder"), timeout=timeout)
         return any(True for _ in replies)
 
-    def decode(self, payload: bytes, message_type: type[codec.T], key: str = "?") -> codec.T | None:
+    def decode(self, payload: bytes, message_type: type[T], key: str = "?") -> T | None:
         """Typed decode; a malformed payload is counted, logged to stderr and answered with ``None``."""
-        try:
-            return codec.decode(payload, message_type)
-        except (codec.DecodeError, msgspec.ValidationError) as exc:
-            self.malformed += 1
-            import sys
-
-            print(f"[{self.process}] malformed message on {key}: {exc}", file=sys.stderr, flush=True)
-            return None
+        return decode_counted(self, payload, message_type, key)
 
     def close(self) -> None:
         """Undeclare tokens, subscribers and publishers (the session itself is closed by its owner)."""

@@ -11,11 +11,26 @@ digest (the determinism contract: arrival order never reaches a computation).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
+
+import sys
 
 import msgspec
 
+from bus import codec
+
 T = TypeVar("T")
+
+
+def decode_counted(transport: Any, payload: bytes, message_type: type[T], key: str = "?") -> T | None:
+    """Typed decode for ``transport``: a malformed payload is counted on ``transport.malformed``,
+    logged to stderr naming the process and key, and answered with None (the process lives on)."""
+    try:
+        return codec.decode(payload, message_type)
+    except (codec.DecodeError, msgspec.ValidationError) as exc:
+        transport.malformed += 1
+        print(f"[{transport.process}] malformed message on {key}: {exc}", file=sys.stderr, flush=True)
+        return None
 
 
 class Transport(Protocol):

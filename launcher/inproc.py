@@ -108,7 +108,7 @@ def execute_inproc(
         clock.poll(0.0)
         while not clock.over:
             if hub.deliver() == 0 and not clock.poll(0.0):
-                waiting = [a for a in clock.expected if a in clock.live and a not in clock.done]
+                waiting = sorted(clock.outstanding or clock.awaiting)
                 raise RuntimeError(f"in-process run stuck at tick {clock.tick} ({clock.phase}): waiting for {waiting[:5]}")
         hub.deliver()  # the agents take control/end
     except KeyboardInterrupt:

@@ -88,11 +88,14 @@ class Completeness:
             except msgspec.DecodeError:
                 self.malformed_stats += 1
                 return
-            self.published[key[len(self._stats):]] = counts
-            self.expected = {}
-            for each in self.published.values():
-                for k, n in each.items():
-                    self.expected[k] = self.expected.get(k, 0) + n
+            process = key[len(self._stats):]
+            # Incremental (a run ends with one Stats per process: summing all of them each time
+            # is quadratic in the number of processes).
+            for k, n in self.published.get(process, {}).items():
+                self.expected[k] -= n
+            self.published[process] = counts
+            for k, n in counts.items():
+                self.expected[k] = self.expected.get(k, 0) + n
         elif key == self._stop:
             self.stop_requested = True
         elif key in self._gone:

@@ -64,6 +64,7 @@ class Clock:
         self.joined: set[str] = set(self.live)  # agents at their first tick
         self.done: dict[str, Done] = {}
         self.expected: list[str] = []
+        self.outstanding: set[str] = set()
         self.outbox: list[tuple[str, int, str]] = []  # (src, seq, dst) sent at the previous tick
         self.wake: dict[str, int] = {}
         self.gone: set[str] = set()
@@ -90,10 +91,12 @@ class Clock:
         if kind == keys.HELLO:
             if name in self.world.agents:
                 self.hello.add(name)
+                self.awaiting.discard(name)
         elif kind == keys.DONE:
             message = self.t.decode(payload, Done, key)
             if message is not None and message.tick == self.tick and message.agent == name and self.phase == "done":
                 self.done[name] = message
+                self.outstanding.discard(name)
 
     def vanished(self, agent: str) -> None:
         """The liveliness token of ``agent`` is gone (the driver's watcher)."""
@@ -109,6 +112,7 @@ class Clock:
             self.live.remove(agent)
         self.world.actuate({agent: None})
         self.awaiting.discard(agent)
+        self.outstanding.discard(agent)
 
     # ------------------------------------------------------------------ the state machine
 
@@ -119,7 +123,7 @@ class Clock:
             self.since, self._since_set = now, True
         while not self.over:
             if self.phase == "hello":
-                missing = self.awaiting - self.hello
+                missing = set(self.awaiting)
                 if missing and now - self.since <= self.hello_s:
                     break
                 for agent in sorted(missing):
@@ -129,14 +133,13 @@ class Clock:
                 self._announce()
                 self.phase, self.since = "done", now
             else:
-                self._crashes(now)
-                waiting = [a for a in self.expected if a in self.live and a not in self.done]
-                if waiting and now - self.since > self.stall_s:
-                    for agent in waiting:
+                if self.gone:
+                    self._crashes(now)
+                if self.outstanding and now - self.since > self.stall_s:
+                    for agent in sorted(self.outstanding):
                         self._drop(agent)
                         self._control("stalled", agent, f"no done for tick {self.tick} within {self.stall_s} s")
-                    waiting = []
-                if waiting:
+                if self.outstanding:
                     break
                 self._finish()
                 self.since = now
@@ -198,6 +201,7 @@ class Clock:
             self.t.publish(keys.TRUTH, message.id, message)
         self.joined = set()
         self.expected = sorted(expected)
+        self.outstanding = set(expected)  # expected, live, no Done yet
         self.done = {}
         self.t.publish(keys.CLOCK, None, Tick(sim_ns=sim_ns, tick=tick, expected=self.expected, rows=list(rows), final=final))
 
@@ -266,7 +270,8 @@ class Clock:
         self.ever.add(agent.id)
         added = w.add(agent, spawn.kind)
         self.live.append(agent.id)
-        self.awaiting.add(agent.id)
+        if agent.id not in self.hello:
+            self.awaiting.add(agent.id)
         self.joined.add(agent.id)
         pose = tuple(float(c) for c in w.poses[w.index[agent.id]])
         self.t.publish(keys.JOIN, agent.id, Join(
