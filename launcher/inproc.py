@@ -23,7 +23,7 @@ from agents import scenario as scn
 from agents.world.clock import Clock
 from bus import keys, messages
 from bus.inproc import Hub
-from launcher.runner import RunResult, metadata, run_id
+from launcher.runner import RunResult, metadata, publish_stop, run_id
 from recordings.recorder import Sink
 from recordings.writer import RecordingWriter
 
@@ -120,9 +120,7 @@ def execute_inproc(
         for core in cores.values():
             core.transport.publish(keys.STATS, core.me, core.stats())
         world.publish(keys.STATS, "world", clock.stats())
-        end_ns = scn.tick_time_ns(s, max(completed, 0))
-        launcher.publish(keys.STATS, "launcher", messages.Stats(sim_ns=end_ns, process="launcher", published=launcher.published(), malformed=launcher.malformed))
-        launcher.publish(keys.CONTROL, "stop", messages.Control(sim_ns=end_ns, verb="stop"))
+        publish_stop(launcher, s, completed)
         with contextlib.suppress(Exception):
             writer.add_metadata("recorder", sink.summary("control/stop" if stopped == "completed" else "SIGINT"))
         writer.close()

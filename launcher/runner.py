@@ -113,6 +113,16 @@ def metadata(s: scn.Scenario, run: str) -> dict[str, str]:
     return meta
 
 
+def publish_stop(transport: Any, s: scn.Scenario, completed: int) -> None:
+    """End a run: the launcher's ``Stats``, then ``control/stop`` (the recorder finishes once it
+    holds every process's Stats and every message they count), at the last completed tick's time."""
+    from bus import messages
+
+    end_ns = scn.tick_time_ns(s, max(completed, 0))
+    transport.publish(keys.STATS, "launcher", messages.Stats(sim_ns=end_ns, process="launcher", published=transport.published(), malformed=transport.malformed))
+    transport.publish(keys.CONTROL, "stop", messages.Control(sim_ns=end_ns, verb="stop"))
+
+
 class _Signals:
     """SIGINT/SIGTERM set a flag for the launcher's loop (restored afterwards)."""
 
@@ -312,12 +322,7 @@ def execute(
         finally:
             if "world" in supervisor.processes:
                 supervisor.terminate(agents + ["world"])
-            bus.publish(
-                keys.STATS,
-                "launcher",
-                messages.Stats(sim_ns=scn.tick_time_ns(s, max(completed, 0)), process="launcher", published=bus.published(), malformed=bus.malformed),
-            )
-            bus.publish(keys.CONTROL, "stop", messages.Control(sim_ns=scn.tick_time_ns(s, max(completed, 0)), verb="stop"))
+            publish_stop(bus, s, completed)
             if "recorder" in supervisor.processes and supervisor.wait(["recorder"], RECORDER_FINISH_S):
                 print("swarm: warning: the recorder did not finish in time; stopping it", file=sys.stderr)
             supervisor.shutdown()

@@ -84,6 +84,9 @@ def _agent_behaviour(agent: Any, kind: str, where: str, source: str) -> Any:
     from agents import behaviours
 
     raw = agent.behaviour
+    if isinstance(raw, msgspec.Struct) and (kind == "beacon" or agent.body is not None):
+        # Resolved already (every layer may resolve a scenario it was handed): nothing to redo.
+        return agent
     if raw is None:
         raw = {"kind": behaviours.default(kind)}
     if isinstance(raw, msgspec.Struct):

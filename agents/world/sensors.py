@@ -55,12 +55,17 @@ def read_bearings(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
     visible = (distances <= sensors.range) & (np.abs(true) <= sensors.fov / 2.0 + 1e-12)
     if n and m:
         visible &= np.asarray(readers)[:, None] != np.asarray(landmarks)[None, :]
-    measured = wrap_angle(true + world.rng.standard_normal((n, m)) * math.sqrt(sensors.bearing_var)).tolist()
-    order = sorted(range(m), key=lambda j: ids[j])
-    return [
-        {"bearings": [Bearing(beacon=ids[j], angle=measured[k][j]) for j in order if visible[k, j]]}
-        for k in range(n)
-    ]
+    measured = wrap_angle(true + world.rng.standard_normal((n, m)) * math.sqrt(sensors.bearing_var))
+    # The draw is in landmark order; the readings are reported in beacon-id order.
+    order = np.array(sorted(range(m), key=lambda j: ids[j]), dtype=np.int64)
+    sorted_ids = [ids[j] for j in order]
+    measured, visible = measured[:, order], visible[:, order]
+    out = []
+    for k in range(n):
+        seen = np.flatnonzero(visible[k])
+        angles = measured[k, seen].tolist()
+        out.append({"bearings": [Bearing(beacon=sorted_ids[j], angle=a) for j, a in zip(seen.tolist(), angles)]})
+    return out
 
 
 def read_pose(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
