@@ -36,7 +36,7 @@ class _ClockOwner:
         self.take = clock.take
 
     def poll(self) -> bool:
-        return self.clock.poll(0.0)
+        return self.clock.poll()
 
 
 def execute_inproc(
@@ -105,9 +105,9 @@ def execute_inproc(
     alive_s = time.monotonic() - t0
     stopped = "completed"
     try:
-        clock.poll(0.0)
+        clock.poll()
         while not clock.over:
-            if hub.deliver() == 0 and not clock.poll(0.0):
+            if hub.deliver() == 0 and not clock.poll():
                 waiting = sorted(clock.outstanding or clock.awaiting)
                 raise RuntimeError(f"in-process run stuck at tick {clock.tick} ({clock.phase}): waiting for {waiting[:5]}")
         hub.deliver()  # the agents take control/end

@@ -9,8 +9,8 @@ radio messages to decide, agents whose timer or delayed message falls due, agent
 tick, and everyone at the last tick. A broadcast is to be decided only by the agents in radio
 range of its sender (the link table of the tick it is decided at).
 
-Nothing here reads a clock itself: the driver passes ``now`` (wall seconds) to :meth:`Clock.poll`,
-and it only bounds how long the clock waits for a ``hello`` or a ``Done`` before it records the
+Nothing here reads a clock itself: the driver hands the clock a wall-time function ``now`` (none
+in-process: no process can stall there), and it only bounds how long the clock waits for a ``hello`` or a ``Done`` before it records the
 agent as ``stalled``, or for a vanished agent's ``Done`` before it records it as ``crashed``.
 Those are the only wall-clock decisions, and each is recorded on ``control/*``.
 """
@@ -29,7 +29,7 @@ from bus.messages import Control, Done, Hello, Join, Leave, Spawn, Stats, Tick
 
 #: Wall seconds the world waits for one tick's ``Done`` messages before declaring the laggards stalled.
 STALL_S = 60.0
-#: Wall seconds the world waits for every agent's ``Hello`` before it starts without the missing ones.
+#: Wall seconds without a new ``Hello`` after which the world starts without the missing agents.
 HELLO_S = 120.0
 #: Wall seconds a vanished liveliness token waits for that agent's ``Done`` before the agent is
 #: called crashed. An agent that finishes the last tick publishes ``Done`` and exits; its token's
@@ -42,18 +42,19 @@ class Clock:
     """Lockstep time over ``transport`` for the world of scenario ``s``.
 
     Call :meth:`start` once, feed every inbound sample to :meth:`take` and call :meth:`poll`
-    (with the wall time) until :attr:`over`. ``vanished(agent)`` reports a lost liveliness token.
+    until :attr:`over`; ``now`` is the driver's wall clock (seconds). ``vanished(agent)`` reports a lost liveliness token.
     ``pace(tick)`` is called before a tick is announced (``--realtime`` sleeps there).
     """
 
     def __init__(self, s: scn.Scenario, transport: Any, *, stall_s: float = STALL_S, hello_s: float = HELLO_S,
-                 pace: Callable[[int], None] | None = None) -> None:
+                 pace: Callable[[int], None] | None = None, now: Callable[[], float] = lambda: 0.0) -> None:
         self.s = s
         self.t = transport
         self.world = World(s)
         self.stall_s = stall_s
         self.hello_s = hello_s
         self.pace = pace
+        self.now = now
         self.last = scn.n_ticks(s)
         self.tick = 0
         self.sim_ns = 0
@@ -71,8 +72,7 @@ class Clock:
         self.departed: list[str] = []  # left after the previous tick; removed from the world now
         self.vanished_at: dict[str, float] = {}
         self.phase = "hello"  # "hello" -> "done" -> ("hello" | "over")
-        self.since = 0.0  # wall time the current wait began (set by poll)
-        self._since_set = False
+        self.since = 0.0  # wall time the current wait began
         self.over = False
 
     # ------------------------------------------------------------------ wiring
@@ -82,6 +82,7 @@ class Clock:
         self.t.subscribe(keys.wildcard(self.t.run, keys.HELLO))
         self.t.publish(keys.HELLO, "world", Hello(sim_ns=0, id="world", kind="world", pid=_pid()))
         self.t.declare_alive("world")
+        self.since = self.now()  # the wait for every hello begins
 
     def take(self, key: str, payload: bytes) -> None:
         try:
@@ -91,7 +92,11 @@ class Clock:
         if kind == keys.HELLO:
             if name in self.world.agents:
                 self.hello.add(name)
-                self.awaiting.discard(name)
+                if name in self.awaiting:
+                    self.awaiting.discard(name)
+                    # The hello wait times out only when none arrives for hello_s: starting
+                    # thousands of processes takes longer than any fixed bound (160 s for 2000).
+                    self.since = self.now()
         elif kind == keys.DONE:
             message = self.t.decode(payload, Done, key)
             if message is not None and message.tick == self.tick and message.agent == name and self.phase == "done":
@@ -116,11 +121,10 @@ class Clock:
 
     # ------------------------------------------------------------------ the state machine
 
-    def poll(self, now: float = 0.0) -> bool:
+    def poll(self) -> bool:
         """Make every step of progress possible now; True if anything happened."""
         progressed = False
-        if not self._since_set:
-            self.since, self._since_set = now, True
+        now = self.now()
         while not self.over:
             if self.phase == "hello":
                 missing = set(self.awaiting)
@@ -131,6 +135,9 @@ class Clock:
                     self._control("stalled", agent, "no hello")
                 self.awaiting.clear()
                 self._announce()
+                # The wait for Dones starts once the tick is out: publishing thousands of rows
+                # under congestion control BLOCK can itself take seconds.
+                now = self.now()
                 self.phase, self.since = "done", now
             else:
                 if self.gone:
@@ -142,6 +149,7 @@ class Clock:
                 if self.outstanding:
                     break
                 self._finish()
+                now = self.now()
                 self.since = now
             progressed = True
         return progressed

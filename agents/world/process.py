@@ -37,7 +37,7 @@ def serve(bus, s: scn.Scenario, *, realtime: bool = False, stall_s: float = STAL
         if ahead > 0:
             time.sleep(ahead)
 
-    clock = Clock(s, bus, stall_s=stall_s, pace=pace if realtime else None)
+    clock = Clock(s, bus, stall_s=stall_s, pace=pace if realtime else None, now=time.monotonic)
     lost: queue.SimpleQueue[str] = queue.SimpleQueue()
     bus.watch_alive(lambda process, alive: None if alive else lost.put(process))
     clock.start()
@@ -57,7 +57,7 @@ def serve(bus, s: scn.Scenario, *, realtime: bool = False, stall_s: float = STAL
                     clock.vanished(lost.get_nowait())
                 except queue.Empty:
                     break
-            clock.poll(time.monotonic())
+            clock.poll()
     finally:
         bus.publish(keys.STATS, "world", clock.stats())
         bus.flush_to_recorder()
