@@ -16,6 +16,8 @@ Everything a run publishes lives under ``swarm/<run>/``::
     swarm/<run>/control/<verb>       stop (recorder finishes), crashed, stalled  control plane
     swarm/<run>/join/<agent>         an agent joins at run time (world)          control plane
     swarm/<run>/leave/<agent>        an agent leaves (world)                      control plane
+    swarm/<run>/event/<agent>        what an agent's behaviour did and why (a design,  control plane
+                                     an agreement, a placement): the record to verify
     swarm/<run>/alive/<process>      liveliness tokens                            (not recorded)
     swarm/<run>/ack/recorder         the recorder's queryable: a flush barrier     (not recorded)
     swarm/<run>/viz/...              visualization (Foxglove schemas)              control plane
@@ -41,6 +43,7 @@ ACK = "ack"
 VIZ = "viz"
 JOIN = "join"
 LEAVE = "leave"
+EVENT = "event"
 
 _VALID = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
 

@@ -36,6 +36,7 @@ from bus.channel import Decision, Link
 from bus.messages import (
     ChannelReport,
     Done,
+    Event,
     Hello,
     Links,
     Radio,
@@ -144,7 +145,9 @@ class StepResult(msgspec.Struct):
     ``(dst, body)``, ``dst`` ``"*"`` (broadcast) or an agent id. ``state``: published on
     ``state/<me>``. ``wake``: a later tick at which to be woken even if nothing arrives (a
     timer; ignored unless > the current tick). ``spawn``: agents to start (they join at the
-    next tick). ``leave``: this agent is finished and leaves after this tick.
+    next tick). ``leave``: this agent is finished and leaves after this tick. ``events``:
+    ``(kind, data)`` pairs published on ``event/<me>`` (:class:`bus.messages.Event`), the
+    record of what the behaviour decided and from what.
     """
 
     actuation: tuple[float, ...] | None = None
@@ -153,6 +156,7 @@ class StepResult(msgspec.Struct):
     wake: int | None = None
     spawn: list[SpawnRequest] = []
     leave: bool = False
+    events: list[tuple[str, dict[str, Any]]] = []
 
 
 class Behaviour(Protocol):
@@ -303,6 +307,8 @@ class AgentCore:
             sent.append((self.seq, dst))
         if result.state is not None:
             t.publish(keys.STATE, me, result.state)
+        for kind, data in result.events:
+            t.publish(keys.EVENT, me, Event(sim_ns=sim_ns, tick=tick, agent=me, kind=kind, data=data))
         spawn = []
         for request in result.spawn:
             self.spawned += 1

@@ -199,6 +199,21 @@ class State(msgspec.Struct, frozen=True):
     known_beacons: int = 0
 
 
+class Event(msgspec.Struct, frozen=True):
+    """``event/<agent>``: one thing an agent's behaviour did, with the inputs it did it from.
+
+    ``kind`` names the event (a behaviour's own vocabulary, e.g. ``"design"``, ``"placed"``);
+    ``data`` is plain JSON, so a recording can be checked offline without the behaviour's code
+    (floats round-trip exactly through msgspec's JSON).
+    """
+
+    sim_ns: int
+    tick: int
+    agent: str
+    kind: str
+    data: dict[str, Any] = {}
+
+
 class PositionRequest(msgspec.Struct, frozen=True, tag="position_request"):
     """Radio body: "beacons ``wanted`` that hear me, tell me where you are" (sorted ids)."""
 
@@ -327,6 +342,7 @@ _BY_KIND: dict[str, type[msgspec.Struct]] = {
     keys.CONTROL: Control,
     keys.JOIN: Join,
     keys.LEAVE: Leave,
+    keys.EVENT: Event,
 }
 
 

@@ -18,14 +18,15 @@ import msgspec
 
 from bus import keys, messages
 from bus.codec import decoder
-from recordings import reader
+from recordings import deployment, reader
 from recordings.digest import digest_of
 
 NS_PER_S = 1e9
 
 #: The kinds whose messages :func:`summarize` decodes (everything else is only counted).
 _READ = {kind: messages.message_type(kind) for kind in
-         (keys.HELLO, keys.CLOCK, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH, keys.JOIN, keys.LEAVE)}
+         (keys.HELLO, keys.CLOCK, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH, keys.JOIN, keys.LEAVE,
+          keys.EVENT)}
 
 
 def _position_errors(states: dict[tuple[str, int], list[float]], truths: dict[tuple[str, int], tuple]) -> list[float]:
@@ -49,6 +50,9 @@ def summarize(path: Path) -> dict[str, Any]:
     sim_end = 0
     wall_start: int | None = None
     wall_end = 0
+    attachments = reader.attachments(path)
+    # the [deployment] section (recordings.deployment), fed in this same pass
+    deploy = deployment.Accumulator.from_attachments(attachments, f"{path}: {deployment.SCENARIO}")
     for record in reader.records(path):
         topics[record.key] += 1
         triples.append((record.sim_ns, record.key, record.data))
@@ -67,6 +71,8 @@ def summarize(path: Path) -> dict[str, Any]:
         except (msgspec.DecodeError, msgspec.ValidationError):
             malformed += 1
             continue
+        if deploy is not None:
+            deploy.add(message)
         if isinstance(message, messages.Join):
             joined.append({"id": message.id, "tick": message.tick, "parent": message.parent, "kind": message.kind})
         elif isinstance(message, messages.Leave):
@@ -115,8 +121,9 @@ def summarize(path: Path) -> dict[str, Any]:
             "rmse": math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else None,
             "max_error": max(errors) if errors else None,
         },
+        "deployment": deploy.result() if deploy is not None else None,
         "recorder": meta.get("recorder", {}),
-        "digest": digest_of(triples, meta.get("run", {}), reader.attachments(path)),
+        "digest": digest_of(triples, meta.get("run", {}), attachments),
     }
 
 
@@ -139,6 +146,8 @@ def format_summary(s: dict[str, Any]) -> str:
         f"control plane  published {control['published']}, recorded {control['recorded']}"
         + (f", missing {sum(control['missing'].values())}" if control["missing"] else ""),
         f"localization   rmse {_fmt(loc['rmse'])} m, max error {_fmt(loc['max_error'])} m over {loc['samples']} states",
-        f"digest         {s['digest']}",
     ]
+    if s.get("deployment") is not None:
+        lines += deployment.format_lines(s["deployment"])
+    lines.append(f"digest         {s['digest']}")
     return "\n".join(lines)

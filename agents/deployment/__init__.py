@@ -4,7 +4,9 @@
 - `grid`: the equilateral-triangle grid with border beacons (Figs. 50-51).
 - `design`: a pair of beacons' candidate location, Algorithms 4 and 5 (coarse-to-fine).
 - `consensus`: exact two-node agreement over a lossy link, `step(state, inbox) -> (state, outbox)`.
-- `node`: a beacon's design + agreement as `beacon_step(state, inbox) -> (state, outbox)`.
+- `messages`, `node`: the designer protocol over the radio (announce, design, agree, claim, place),
+  one beacon as a pure state machine `Designer.step(tick, received, bearings) -> Output`.
+- `auction`: carried placement, robots bid for jobs (`Auctioneer` / `Bidder` state machines, radio bodies).
 - `network`: a growing network whose beacons localize themselves and carry their covariance.
 - `growth`: grow a network with each strategy (triangle grid, Random, Max, Grid, Alg. 4, Alg. 5).
 - `experiment`, `bench`: `swarm experiment deployment`, `swarm bench deployment`.
@@ -26,7 +28,7 @@ from agents.deployment.design import (
 from agents.deployment.grid import arrangement_points, lattice, lattice_density, triangle_grid
 from agents.deployment.growth import STRATEGIES, Config, Growth, Step, grow, measure
 from agents.deployment.network import Network, self_localize
-from agents.deployment.node import BeaconState, Deploy, DesignParams, Position, beacon, beacon_step
+from agents.deployment.node import Designer, Settings, task_key
 from agents.deployment.quality import (
     RULES,
     Quality,
@@ -43,11 +45,9 @@ __all__ = [
     "RULES",
     "STRATEGIES",
     "Agreement",
-    "BeaconState",
-    "Deploy",
-    "DesignParams",
-    "Position",
     "Config",
+    "Designer",
+    "Settings",
     "Design",
     "Growth",
     "NaiveState",
@@ -57,8 +57,6 @@ __all__ = [
     "Step",
     "acceptable",
     "add_beacon_variance",
-    "beacon",
-    "beacon_step",
     "arrangement_points",
     "candidate_triplets",
     "circle_distance",
@@ -77,6 +75,7 @@ __all__ = [
     "singular_distance",
     "start",
     "step",
+    "task_key",
     "triangle_grid",
     "triplet_covariance",
     "visible_counts",

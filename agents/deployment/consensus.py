@@ -12,6 +12,10 @@ decides the average once it holds both values; it is computed in a canonical ord
 first), so both nodes hold the same float bit for bit. Loss only delays agreement: with loss p
 per message, each direction needs a geometric number of ticks.
 
+With ``rule = "lower"`` both nodes decide the lower id's value instead of the average, by the
+same exchange: a fallback for a pair whose average lands too close to a beacon although both
+candidates keep clear of it (the designer protocol, `node`).
+
 Shaped for the radio wiring: `step(state, inbox) -> (state, outbox)`, pure, no clock.
 """
 
@@ -43,6 +47,7 @@ class Agreement:
     peer_value: tuple[float, float] | None = None
     peer_has_mine: bool = False
     decided: tuple[float, float] | None = None
+    rule: str = "average"  # "average" | "lower" (module doc)
 
     @property
     def done(self) -> bool:
@@ -55,19 +60,32 @@ class Agreement:
         return np.asarray(self.decided if self.decided is not None else self.value, dtype=float)
 
 
-def start(me: int, peer: int, value) -> Agreement:
-    """A designer `me` with candidate `value (2,)`, to agree with `peer`."""
+RULES = ("average", "lower")
+
+
+def start(me, peer, value, rule: str = "average") -> Agreement:
+    """A designer `me` with candidate `value (2,)`, to agree with `peer` by `rule` (module doc)."""
     if me == peer:
         raise ValueError(f"peer: must differ from me ({me})")
+    if rule not in RULES:
+        raise ValueError(f"rule: expected one of {RULES}, got {rule!r}")
     v = np.asarray(value, dtype=float).reshape(2)
     if not np.isfinite(v).all():
         raise ValueError("value: candidate must be finite")
-    return Agreement(me, peer, (float(v[0]), float(v[1])))
+    return Agreement(me, peer, (float(v[0]), float(v[1])), rule=rule)
+
+
+def agreed_value(me, peer, value, peer_value, rule: str = "average") -> tuple[float, float]:
+    """The value both nodes decide, in a canonical order (lower id first) so it is the same float
+    bit for bit: the average, or the lower id's value under ``rule = "lower"``."""
+    lo, hi = (value, peer_value) if me < peer else (peer_value, value)
+    if rule == "lower":
+        return (float(lo[0]), float(lo[1]))
+    return (0.5 * (float(lo[0]) + float(hi[0])), 0.5 * (float(lo[1]) + float(hi[1])))
 
 
 def _average(state: Agreement, peer_value) -> tuple[float, float]:
-    lo, hi = (state.value, peer_value) if state.me < state.peer else (peer_value, state.value)
-    return (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]))
+    return agreed_value(state.me, state.peer, state.value, peer_value, state.rule)
 
 
 def step(state: Agreement, inbox: list[Offer]) -> tuple[Agreement, list[Offer]]:

@@ -1,17 +1,63 @@
-"""A beacon's deployment behaviour as a pure message-passing step, ready for the radio wiring.
+"""A beacon that deploys beacons: design, agreement and claims over a lossy radio (Sec. 4.3.2, Figs. 29-30).
 
-`beacon_step(state, inbox, params) -> (state, outbox)`: the beacon announces its position and
-covariance (`Position`, repeated every tick while it has work: the radio loses messages), and
-for each of its design tasks (partner, third) — each beacon with each of two neighbours is
-responsible for a new node (Fig. 29) — designs its own candidate (`design.design_candidate`, Algorithm 4
-or 5) once it knows both beacons, then agrees with the partner (`consensus.step`). When an
-agreement is decided, the lower-id designer emits one `Deploy` for the robots. No clock, no I/O;
-the same inbox gives the same outbox.
+:class:`Designer` is one beacon's whole protocol as a pure state machine:
+``step(tick, received, bearings) -> Output``. No clock, no I/O, no randomness: the same inputs
+give the same outputs, so the runtime's lockstep makes a run exactly repeatable. The radio
+bodies are :mod:`agents.deployment.messages`.
+
+**Knowing the neighbours.** Every beacon broadcasts an ``Announce`` (believed position and
+covariance, hops, its pending and recently resolved claims) when something about it changes,
+then again after 1, 2, 4, ... ticks (``params.ANNOUNCE_REPEATS`` times), and at once when it
+hears a beacon it did not know or one that says it ``need``\\ s neighbours.
+
+**Tasks** (Fig. 29). Each edge (A, B) of a triangle (A, B, C) is a task ``"A|B|C"`` of A and B:
+a new beacon on the far side of AB from C. The anchors' triangles are the Delaunay triangles of
+their positions; a beacon D placed for ``A|B|C`` makes the tasks (A, D) opposite B and (D, B)
+opposite A. The lower id of a task is its *leader*, the other its *partner*.
+
+**One attempt.** The leader designs its candidate (``design.design_candidate``, Alg. 4 or 5,
+from the beliefs it holds: the triplet's positions and covariances, every beacon and claim it
+knows as taken) and starts the acknowledged consensus (``consensus.step``: every offer a radio
+message); the partner designs its own candidate when the first offer arrives (or refuses:
+no acceptable point) and answers. Both decide the same average, bit for bit.
+
+**Claims: concurrent designs never crowd** (the part the thesis leaves out). Designs of
+different pairs run at once; two could pick points closer than the separation. Before placing,
+the leader broadcasts a ``Claim`` (point, exclusion radius, priority = (tick claimed, key)) and
+needs an ``ok`` ``Vote`` from every beacon it knows within d_max + separation of the point — every
+beacon that could lead or help a conflicting design. A voter says no if it knows a beacon, or
+a stronger pending claim, within the radius; it withholds its vote while a weaker conflicting
+claim is pending (that one will be refused by the stronger claim's leader, so chains of waiting
+end at the weakest claim: no deadlock); a claim whose leader fell silent past
+``params.CLAIM_LEASE`` ticks may have been placed and counts as a beacon. A refused or
+unanswered claim is withdrawn (``Release``), recorded with its reason, and retried later with
+what the leader has learnt since. Only then does a beacon appear: at the point (``direct``) or
+where a deployer robot really drops it (``carried``, :mod:`agents.deployment.auction`).
+
+**Dying designers.** The partner never places, so a dead leader leaves no half-agreed beacon;
+the partner records the task ``dropped`` after ``params.PARTNER_TIMEOUT`` silent ticks. A dead
+partner stops the leader's consensus: the attempt times out and is retried, then dropped.
+
+**Repair.** A task with no acceptable point whose neighbourhood (the sample points within
+2 d_max of both designers, on the variance map of the beacons the leader knows) still has holes
+is retried with the exclusion radius shrunk by ``repair_shrink`` (down to ``repair_floor`` of it),
+keeping the point only if it reaches a hole — the library's repair (``growth``), made local.
+
+**A new beacon** knows where it was meant to be (``designed``) and localizes itself with ToTal
+from the best triplet (smallest predicted variance at that point) of the beacons it has heard
+and measured within ``self_range``, carrying the first-order covariance with its neighbours'
+covariances included (``localization.total_covariance``); hops = 1 + the triplet's largest.
+
+Everything the beacon decided is an event ``(kind, data)`` with the inputs it decided from, so
+a recording verifies offline (``recordings.deployment``): ``localized``, ``refined``,
+``design``, ``decided``, ``claim``, ``withdrawn``, ``placed``, ``failed``, ``dropped``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import math
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -19,110 +65,746 @@ from agents import polygon as poly_
 from agents.deployment import consensus as cons
 from agents.deployment import params as P
 from agents.deployment.design import design_candidate
+from agents.deployment.messages import Announce, Claim, ClaimInfo, Offer, Refuse, Release, Vote
+from agents.deployment.quality import point_variance
+from agents.localization import total, total_covariance
+
+
+def task_key(p: str, q: str, third: str) -> str:
+    """The task of designers ``p``, ``q`` (any order) opposite ``third``: ``"lo|hi|third"``."""
+    lo, hi = (p, q) if p < q else (q, p)
+    return f"{lo}|{hi}|{third}"
+
+
+def split_task(key: str) -> tuple[str, str, str]:
+    """``(A, B, C)`` of a task key (A < B the designers, C the third)."""
+    a, b, c = key.split("|")
+    return a, b, c
+
+
+def claim_key(task: str, attempt: int) -> str:
+    return f"{task}#{attempt}"
+
+
+def claim_task(key: str) -> tuple[str, int]:
+    task, _, attempt = key.rpartition("#")
+    return task, int(attempt)
+
+
+def _vec(v) -> list[float]:
+    return [float(c) for c in np.asarray(v, dtype=float).ravel()]
 
 
 @dataclass(frozen=True)
-class Position:
-    """Broadcast: a beacon's believed position and its 2x2 covariance (row-major)."""
+class Settings:
+    """What every designer of a run shares: the mission and the ``[deployment]`` parameters."""
 
-    src: int
-    position: tuple[float, float]
-    covariance: tuple[float, float, float, float]
-
-
-@dataclass(frozen=True)
-class Deploy:
-    """To the robots: the agreed location of a new beacon designed by `src` and `partner`."""
-
-    src: int
-    partner: int
-    position: tuple[float, float]
-
-
-@dataclass(frozen=True)
-class DesignParams:
-    """What a beacon needs to design (defaults from `params`)."""
-
-    polygon: tuple = poly_.UNIT_SQUARE
+    polygon: np.ndarray
     d_max: float = P.D_MAX
     bearing_var: float = P.BEARING_VAR
     separation: float = P.SEPARATION
+    self_range: float = P.SELF_RANGE
     algorithm: int = 5
+    repair_shrink: float = P.REPAIR_SHRINK
+    repair_floor: float = P.REPAIR_FLOOR
+    per_side: int = P.GRID_POINTS
+    placement: str = "direct"
 
 
-@dataclass(frozen=True)
-class BeaconState:
-    """One beacon: its own estimate, its tasks, what it has heard, its agreements."""
+@dataclass
+class Known:
+    """What a beacon knows of another: its last announcement."""
 
-    me: int
-    position: tuple[float, float]
-    covariance: tuple[float, float, float, float]
-    tasks: tuple[tuple[int, int], ...]  # (partner, third) per design task
-    known: tuple[tuple[int, Position], ...] = ()
-    agreements: tuple[tuple[int, cons.Agreement], ...] = ()
-    deployed: tuple[int, ...] = ()  # partners whose agreed location was reported
-    failed: tuple[int, ...] = ()  # partners whose Omega-bar was empty
+    position: np.ndarray | None = None
+    covariance: np.ndarray | None = None
+    hops: int = 0
+    designed: np.ndarray | None = None
+    round: int = 0
+    bearings: dict[str, float] = field(default_factory=dict)
+
+    def where(self) -> np.ndarray | None:
+        """Its believed position, else where it was meant to be."""
+        return self.position if self.position is not None else self.designed
+
+    def points(self) -> list[np.ndarray]:
+        """Where it may stand: its belief and its designed point (a direct placement's truth)."""
+        return [p for p in (self.position, self.designed) if p is not None]
+
+
+@dataclass
+class KnownClaim:
+    """A claim this beacon has heard of (or leads)."""
+
+    info: ClaimInfo
+    leader: str
+    last: int  # tick last heard of
+    status: str = "pending"  # "pending" | "placed" | "withdrawn"
+
+    def stronger_than(self, other: ClaimInfo) -> bool:
+        return (self.info.tick, self.info.key) < (other.tick, other.key)
+
+
+@dataclass
+class Task:
+    """One task as its leader or partner sees it."""
+
+    key: str
+    partner: str
+    third: str
+    leader: bool
+    separation: float
+    attempt: int = 0
+    status: str = "wait"  # leader: wait | agree | claim | place | done | dropped; partner: wait | agree | done | dropped
+    repair: bool = False
+    failures: int = 0
+    retry_at: int = 0
+    started: int = 0
+    agreement: cons.Agreement | None = None
+    refused: str = ""
+    decided_at: int | None = None
+    claim: ClaimInfo | None = None
+    voters: tuple[str, ...] = ()
+    votes: dict[str, bool] = field(default_factory=dict)
+    heard: int = 0  # partner: tick the leader was last heard of on this task
+    rule: str = "average"  # the attempt's agreement rule (consensus): "lower" after a crowded average
+    placement: Any = None  # carried: the auction
+
+
+@dataclass
+class Output:
+    """What one step produces: radio messages, events, new beacons, a timer."""
+
+    transmit: list[tuple[str, Any]] = field(default_factory=list)
+    events: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+    spawn: list[dict[str, Any]] = field(default_factory=list)
+    wake: int | None = None
+    moved: bool = False  # the beacon's belief changed (publish its state)
+
+
+class Designer:
+    """One beacon's deployment protocol (module doc). ``anchor``: known position ``position`` with
+    covariance ``covariance``; else a new beacon placed for claim ``claim`` of task ``origin``,
+    meant to stand at ``designed``. ``anchors``: every anchor's id and position (the scenario's),
+    for the first tasks."""
+
+    def __init__(self, me: str, settings: Settings, *, anchor: bool, position=None, covariance=None,
+                 designed=None, origin: tuple[str, ...] = (), claim: str = "",
+                 anchors: dict[str, tuple[float, float]] | None = None) -> None:
+        self.me = me
+        self.s = settings
+        self.anchor = anchor
+        self.position = None if position is None else np.asarray(position, dtype=float).reshape(2)
+        self.covariance = None if covariance is None else np.asarray(covariance, dtype=float).reshape(2, 2)
+        self.designed = np.asarray(designed if designed is not None else position, dtype=float).reshape(2)
+        self.hops = 0
+        self.round = 0
+        self.triplet: tuple[str, ...] = ()
+        self.origin = tuple(origin)
+        self.claim = claim
+        self.known: dict[str, Known] = {}
+        self.claims: dict[str, KnownClaim] = {}
+        self.tasks: dict[str, Task] = {}
+        self.bearings: dict[str, float] = {}
+        self.votes_given: dict[str, Vote] = {}
+        self.vote_due: dict[str, str] = {}  # claim key -> leader, votes to send or withheld
+        self.resolved: list[tuple[str, str]] = []  # own claims, most recent last
+        self.spawned = 0
+        self.failures = 0  # numerics that failed and were skipped
+        self.changed = True  # announce at the next step
+        self.announce_at: int | None = 0
+        self.repeats = 0
+        self.respond = False
+        self.started = False
+        self.heard_new = False
+        if anchor:
+            for task in _anchor_tasks(me, anchors or {me: tuple(self.designed)}):
+                self._add_task(task)
+        elif len(self.origin) == 3:
+            a, b, _ = self.origin
+            self._add_task(task_key(a, me, b))
+            self._add_task(task_key(me, b, a))
+
+    # ------------------------------------------------------------------ helpers
 
     @property
-    def finished(self) -> bool:
-        """Every task agreed (or impossible) and every agreement has nothing left to send."""
-        agreed = dict(self.agreements)
-        return all(
-            p in self.failed or (p in agreed and agreed[p].done) for p, _ in self.tasks
-        )
+    def localized(self) -> bool:
+        return self.position is not None
 
+    def _add_task(self, key: str) -> None:
+        if key in self.tasks:
+            return
+        a, b, c = split_task(key)
+        if self.me not in (a, b):
+            return
+        partner = b if self.me == a else a
+        self.tasks[key] = Task(key, partner, c, leader=self.me == a, separation=self.s.separation)
 
-def beacon(me: int, position, covariance, tasks) -> BeaconState:
-    """A beacon with its estimate `(2,)`, covariance `(2, 2)` and tasks [(partner, third), ...]."""
-    partners = [p for p, _ in tasks]
-    if len(set(partners)) != len(partners) or me in partners:
-        raise ValueError(f"tasks: partners must be distinct and differ from the beacon {me}, got {partners}")
-    pos = np.asarray(position, dtype=float).reshape(2)
-    cov = np.asarray(covariance, dtype=float).reshape(2, 2)
-    return BeaconState(me, tuple(map(float, pos)), tuple(map(float, cov.ravel())), tuple((int(p), int(t)) for p, t in tasks))
+    def _learn_placed(self, beacon: str, origin: tuple[str, ...], where=None) -> None:
+        """``beacon`` was placed for task ``origin`` = (A, B, C): the tasks it opens."""
+        if len(origin) != 3:
+            return
+        a, b, c = origin
+        done = self.tasks.get(task_key(a, b, c))
+        if done is not None and done.status not in ("done",):
+            done.status = "done"
+        if self.me == a:
+            self._add_task(task_key(a, beacon, b))
+        elif self.me == b:
+            self._add_task(task_key(beacon, b, a))
+        k = self.known.setdefault(beacon, Known())
+        if k.designed is None and where is not None:
+            k.designed = np.asarray(where, dtype=float).reshape(2)
 
+    def _taken(self, skip: str = "") -> np.ndarray:
+        """Every point a new beacon must keep away from: beacons known (and self), live claims."""
+        pts = [p for p in (self.position, self.designed) if p is not None]
+        pts += [p for _, k in sorted(self.known.items()) for p in k.points()]
+        pts += [np.asarray(c.info.position) for key, c in sorted(self.claims.items())
+                if key != skip and c.status != "withdrawn"]
+        return np.asarray(pts, dtype=float).reshape(-1, 2)
 
-def beacon_step(state: BeaconState, inbox: list, params: DesignParams = DesignParams()) -> tuple[BeaconState, list]:
-    """Process one tick's inbox (`Position` and `consensus.Offer`); return (state, outbox)."""
-    known = dict(state.known)
-    offers: dict[int, list] = {}
-    for msg in inbox:
-        if isinstance(msg, Position) and msg.src != state.me:
-            known[msg.src] = msg
-        elif isinstance(msg, cons.Offer) and msg.dst == state.me:
-            offers.setdefault(msg.src, []).append(msg)
-    me = Position(state.me, state.position, state.covariance)
-    agreements = dict(state.agreements)
-    failed = list(state.failed)
-    outbox: list = []
-    for partner, third in state.tasks:
-        if partner in agreements or partner in failed or partner not in known or third not in known:
-            continue
-        beacons = [me, known[partner], known[third]]
-        taken = np.array([m.position for m in [me, *known.values()]])
-        d = design_candidate(
-            np.array([m.position for m in beacons]),
-            np.array([np.reshape(m.covariance, (2, 2)) for m in beacons]),
-            taken, np.asarray(params.polygon, dtype=float), params.d_max, params.bearing_var,
-            params.separation, params.algorithm,
-        )
-        if d.position is None:
-            failed.append(partner)
+    def _triplet(self, task: Task):
+        p, t = self.known.get(task.partner), self.known.get(task.third)
+        if not self.localized or p is None or t is None or p.position is None or t.position is None:
+            return None
+        pos = np.stack([self.position, p.position, t.position])
+        cov = np.stack([self.covariance, p.covariance, t.covariance])
+        return pos, cov
+
+    def _design(self, task: Task, separation: float, tick: int, out: Output):
+        """The designer's candidate for ``task`` at its current attempt (recorded), or None."""
+        inputs = self._triplet(task)
+        if inputs is None:
+            return None, False
+        pos, cov = inputs
+        taken = self._taken()
+        d = design_candidate(pos, cov, taken, self.s.polygon, self.s.d_max, self.s.bearing_var, separation, self.s.algorithm)
+        out.events.append(("design", {
+            "task": task.key, "attempt": task.attempt, "partner": task.partner, "third": task.third,
+            "triplet": pos.tolist(), "covariances": cov.reshape(3, 4).tolist(), "taken": taken.tolist(),
+            "separation": separation, "algorithm": self.s.algorithm, "d_max": self.s.d_max,
+            "bearing_var": self.s.bearing_var,
+            "candidate": None if d.position is None else _vec(d.position),
+            "objective": float(d.objective) if math.isfinite(d.objective) else None,
+        }))
+        return d.position, True
+
+    # ------------------------------------------------------------------ the step
+
+    def step(self, tick: int, received: list[tuple[str, Any]], bearings: dict[str, float] | None = None,
+             placement_inbox: dict[str, list[tuple[str, Any]]] | None = None) -> Output:
+        """One tick: ``received`` = (src, body) in canonical order; ``bearings``: this tick's
+        readings (beacon id -> world-frame angle), if any. ``placement_inbox``: carried-placement
+        messages per claim key (the auction's)."""
+        out = Output()
+        if bearings:
+            for beacon, angle in bearings.items():
+                self.bearings.setdefault(beacon, float(angle))
+        if not self.started:
+            self.started = True
+            if self.anchor:
+                self._event_localized(out, [])
+        offers: dict[str, list[tuple[str, Offer]]] = {}
+        refuses: dict[str, list[Refuse]] = {}
+        votes: dict[str, list[tuple[str, Vote]]] = {}
+        for src, body in received:
+            if isinstance(body, Announce):
+                self._hear_announce(src, body, tick)
+            elif isinstance(body, Offer):
+                offers.setdefault(body.task, []).append((src, body))
+            elif isinstance(body, Refuse):
+                refuses.setdefault(body.task, []).append(body)
+            elif isinstance(body, Claim):
+                self._note_claim(body.info, src, tick)
+                if self.me in body.voters:
+                    self.vote_due[body.info.key] = src
+                mine = self.tasks.get(claim_task(body.info.key)[0])
+                if mine is not None and not mine.leader:
+                    mine.heard = tick  # the leader is alive: a partner does not give up on it
+            elif isinstance(body, Vote):
+                votes.setdefault(body.key, []).append((src, body))
+            elif isinstance(body, Release):
+                self._resolve(body.key, body.outcome, body.beacon, tick)
+        if not self.anchor and (not self.localized or self.heard_new):
+            self._localize(out)
+        self.heard_new = False
+        for key in sorted(offers):
+            if not (key in self.tasks and self.tasks[key].leader):
+                self._as_partner(key, offers[key], tick, out)
+        for key in sorted(self.tasks):
+            task = self.tasks[key]
+            if task.leader:
+                self._lead(task, tick, offers.get(key, []), refuses.get(key, []), votes, placement_inbox or {}, out)
+            else:
+                self._partner_timeout(task, tick, out)
+        self._vote(tick, out)
+        self._announce(tick, out)
+        out.wake = self._next_wake(tick)
+        return out
+
+    # ------------------------------------------------------------------ hearing
+
+    def _hear_announce(self, src: str, a: Announce, tick: int) -> None:
+        new = src not in self.known
+        k = self.known.setdefault(src, Known())
+        if a.position is not None and a.covariance is not None:
+            if k.position is None:
+                self.heard_new = True  # a new localized neighbour: maybe a better triplet
+            k.position = np.asarray(a.position, dtype=float)
+            k.covariance = np.asarray(a.covariance, dtype=float).reshape(2, 2)
+            k.round = a.round
+        k.hops = a.hops
+        if a.designed is not None:
+            k.designed = np.asarray(a.designed, dtype=float)
+        if a.bearings:
+            k.bearings = {b: float(angle) for b, angle in a.bearings}
+        if new or a.need:
+            self.respond = True
+        if a.claim:
+            self._resolve(a.claim, "placed", src, tick)
+        if a.origin:
+            self._learn_placed(src, a.origin)
+        for info in a.claims:
+            self._note_claim(info, src, tick)
+        for key, outcome in a.resolved:
+            self._resolve(key, outcome, "", tick)
+
+    def _note_claim(self, info: ClaimInfo, leader: str, tick: int) -> None:
+        c = self.claims.get(info.key)
+        if c is None:
+            self.claims[info.key] = KnownClaim(info, leader, tick)
         else:
-            agreements[partner] = cons.start(state.me, partner, d.position)
-    deployed = list(state.deployed)
-    for partner in sorted(agreements):
-        agreements[partner], out = cons.step(agreements[partner], offers.get(partner, []))
-        outbox += out
-        a = agreements[partner]
-        if a.decided is not None and partner not in deployed:
-            deployed.append(partner)
-            if state.me < partner:  # one report per pair
-                outbox.append(Deploy(state.me, partner, a.decided))
-    state = replace(
-        state, known=tuple(sorted(known.items())), agreements=tuple(sorted(agreements.items())),
-        deployed=tuple(deployed), failed=tuple(failed),
-    )
-    if not state.finished:
-        outbox.insert(0, me)
-    return state, outbox
+            c.last = max(c.last, tick)
+
+    def _resolve(self, key: str, outcome: str, beacon: str, tick: int) -> None:
+        c = self.claims.get(key)
+        if c is not None:
+            if c.status == "pending":
+                c.status = outcome
+            where = c.info.position
+        else:
+            where = None
+        self.vote_due.pop(key, None)
+        if outcome == "placed" and beacon:
+            task, _ = claim_task(key)
+            self._learn_placed(beacon, split_task(task), where)
+
+    # ------------------------------------------------------------------ localization
+
+    def _event_localized(self, out: Output, triplet: list[str]) -> None:
+        assert self.position is not None and self.covariance is not None
+        out.events.append(("localized", {
+            "position": _vec(self.position), "covariance": _vec(self.covariance), "hops": self.hops,
+            "triplet": triplet, "anchor": self.anchor, "round": 0,
+        }))
+        out.moved = True
+        self.changed = True
+
+    def _localize(self, out: Output) -> None:
+        """ToTal from the best triplet of heard-and-measured beacons within self_range (module doc)."""
+        # Once localized, only beacons of fewer hops than its own: fixes then only ever lower a
+        # beacon's hop count, so no two beacons ever localize from each other (a loop would feed
+        # a covariance back into itself and shrink it without a measurement).
+        ids = sorted(b for b, k in self.known.items()
+                     if k.position is not None and b in self.bearings
+                     and (not self.localized or k.hops < self.hops)
+                     and np.linalg.norm(k.position - self.designed) <= self.s.self_range)
+        if len(ids) < 3:
+            return
+        beliefs = np.stack([self.known[b].position for b in ids])
+        covs = np.stack([self.known[b].covariance for b in ids])
+        v, tri = point_variance(self.designed[None], beliefs, covs, self.s.bearing_var, self.s.self_range, return_triplet=True)
+        if not np.isfinite(v[0]):
+            return
+        t = tri[0]
+        if self.localized and not v[0] < P.RELOCALIZE * float(0.5 * np.trace(self.covariance)):
+            return  # keep the fix it has: nothing clearly better in view
+        angles = np.array([self.bearings[ids[i]] for i in t])
+        with np.errstate(all="ignore"):
+            position = total(beliefs[t], angles).position
+            cov = total_covariance(beliefs[t], angles, covs[t], self.s.bearing_var)[:2, :2]
+        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(cov))):
+            self.failures += 1  # a singular fix: wait for more neighbours
+            return
+        self.position = np.asarray(position, dtype=float).reshape(2)
+        self.covariance = 0.5 * (cov + cov.T)
+        self.triplet = tuple(ids[i] for i in t)
+        self.hops = 1 + max(self.known[b].hops for b in self.triplet)
+        self._event_localized(out, list(self.triplet))
+
+    # ------------------------------------------------------------------ partner side
+
+    def _as_partner(self, key: str, offers: list[tuple[str, Offer]], tick: int, out: Output) -> None:
+        task = self.tasks.get(key)
+        if task is None:
+            a, b, _ = split_task(key)
+            if self.me != b:
+                return
+            self._add_task(key)
+            task = self.tasks[key]
+        if task.leader:
+            return  # offers for a task this beacon leads are the partner's answers: see _lead
+        task.heard = tick
+        newest = max(o.attempt for _, o in offers)
+        if newest > task.attempt:
+            if self._triplet(task) is None:
+                return  # cannot design yet: the leader repeats its offer
+            task.attempt = newest
+            task.status, task.refused, task.agreement, task.decided_at = "agree", "", None, None
+            first = next(o for _, o in offers if o.attempt == newest)
+            task.separation, task.rule = first.separation, first.rule
+            candidate, _ = self._design(task, task.separation, tick, out)
+            if candidate is None:
+                task.refused = "no acceptable point"
+            else:
+                task.agreement = cons.start(self.me, task.partner, candidate, task.rule)
+                task.started = tick
+        current = [(src, o) for src, o in offers if o.attempt == task.attempt]
+        if not current:
+            return
+        if task.refused:
+            out.transmit.append((task.partner, Refuse(task.key, task.attempt, task.refused)))
+            return
+        self._consensus(task, current, tick, out)
+
+    def _consensus(self, task: Task, offers: list[tuple[str, Offer]], tick: int, out: Output) -> None:
+        assert task.agreement is not None
+        inbox = [cons.Offer(src, self.me, o.value, o.have_yours, o.know_you_have_mine) for src, o in offers]
+        task.agreement, sent = cons.step(task.agreement, inbox)
+        for o in sent:
+            out.transmit.append((task.partner, Offer(task.key, task.attempt, task.separation,
+                                                     (float(o.value[0]), float(o.value[1])), o.have_yours, o.know_you_have_mine, task.rule)))
+        a = task.agreement
+        if a.decided is not None and task.decided_at is None:
+            task.decided_at = tick
+            out.events.append(("decided", {
+                "task": task.key, "attempt": task.attempt, "partner": task.partner, "value": list(a.decided),
+                "own": list(a.value), "peer": list(a.peer_value), "rule": a.rule, "rounds": tick - task.started + 1,
+            }))
+
+    def _partner_timeout(self, task: Task, tick: int, out: Output) -> None:
+        """A partner whose agreement broke off (the leader went silent mid-way) drops the task; one
+        whose agreement is complete has nothing left to do: placing is the leader's."""
+        if task.status == "agree" and task.agreement is not None and task.agreement.done:
+            task.status = "done"
+        elif task.status == "agree" and tick - task.heard > P.PARTNER_TIMEOUT:
+            task.status = "dropped"
+            out.events.append(("dropped", {"task": task.key, "reason": f"leader {task.partner} silent for {P.PARTNER_TIMEOUT} ticks"}))
+
+    # ------------------------------------------------------------------ leader side
+
+    def _lead(self, task: Task, tick: int, offers: list[tuple[str, Offer]], refuses: list[Refuse],
+              votes: dict[str, list[tuple[str, Vote]]], placement_inbox: dict[str, list[tuple[str, Any]]],
+              out: Output) -> None:
+        current = [(src, o) for src, o in offers if o.attempt == task.attempt and src == task.partner]
+        if task.status in ("done", "dropped"):
+            if current and task.agreement is not None:
+                self._consensus(task, current, tick, out)  # a finished node still answers its peer
+            return
+        if task.status == "wait":
+            if tick < task.retry_at or self._triplet(task) is None:
+                return
+            task.attempt += 1
+            task.agreement, task.decided_at, task.claim, task.votes = None, None, None, {}
+            candidate, _ = self._design(task, task.separation, tick, out)
+            if candidate is None:
+                self._blocked(task, "no acceptable point", tick, out)
+                return
+            task.agreement = cons.start(self.me, task.partner, candidate, task.rule)
+            task.status, task.started = "agree", tick
+            current = []
+        if task.status == "agree":
+            refused = [r for r in refuses if r.attempt == task.attempt]
+            if refused:
+                self._blocked(task, f"partner {task.partner}: {refused[0].reason}", tick, out)
+                return
+            if tick - task.started > P.AGREE_TICKS:
+                self._retry(task, f"no agreement with {task.partner} within {P.AGREE_TICKS} ticks", tick, out)
+                return
+        if task.agreement is not None and (current or not task.agreement.done):
+            self._consensus(task, current, tick, out)
+        if task.status == "agree" and task.agreement is not None and task.agreement.decided is not None:
+            self._agreed(task, np.asarray(task.agreement.decided), tick, out)
+        if task.status == "claim":
+            self._claiming(task, tick, votes.get(claim_key(task.key, task.attempt), []), out)
+        if task.status == "place":
+            self._placing(task, tick, placement_inbox.get(claim_key(task.key, task.attempt), []), out)
+
+    def _agreed(self, task: Task, point: np.ndarray, tick: int, out: Output) -> None:
+        """Decided: check the point still makes sense, then claim it."""
+        if not poly_.contains(self.s.polygon, point[None])[0]:
+            self._finish(task, "the agreed point is outside the mission", out)
+            return
+        if task.repair:
+            holes = self._holes(task)
+            if not len(holes) or not np.any(np.linalg.norm(holes - point, axis=1) <= self.s.d_max):
+                self._finish(task, "repair: the agreed point reaches no hole", out)
+                return
+        if not self._localizable(point):
+            self._finish(task, "the agreed point sees fewer than 3 usable beacons", out)
+            return
+        key = claim_key(task.key, task.attempt)
+        info = ClaimInfo(key, (float(point[0]), float(point[1])), float(task.separation), tick)
+        verdict, reason, crowded = self._judge(info, self.me, tick)
+        if verdict == "no" and crowded and task.rule == "average":
+            # The average of two clear candidates can land next to a beacon: agree again, on
+            # the leader's candidate, at once (no claim was made: nothing to release).
+            out.events.append(("failed", {"task": task.key, "attempt": task.attempt, "reason": f"agreed average crowds: {reason}"}))
+            task.rule, task.status, task.retry_at = "lower", "wait", tick + 1
+            return
+        task.claim = info
+        reach = self.s.d_max + task.separation
+        task.voters = tuple(sorted(b for b, k in self.known.items()
+                                   if k.where() is not None and np.linalg.norm(k.where() - point) <= reach))
+        task.votes = {}
+        task.status, task.started = "claim", tick
+        self.claims[key] = KnownClaim(task.claim, self.me, tick)
+        self.changed = True
+        out.events.append(("claim", {"key": key, "task": task.key, "attempt": task.attempt, "position": _vec(point),
+                                     "separation": task.separation, "voters": list(task.voters)}))
+
+    def _claiming(self, task: Task, tick: int, votes: list[tuple[str, Vote]], out: Output) -> None:
+        info = task.claim
+        assert info is not None
+        for src, vote in votes:
+            if src in task.voters and src not in task.votes:
+                if not vote.ok:
+                    self._withdraw(task, f"{src} votes no: {vote.reason}", tick, out, vote.crowded)
+                    return
+                task.votes[src] = True
+        verdict, reason, crowded = self._judge(info, self.me, tick)
+        if verdict == "no":
+            self._withdraw(task, reason, tick, out, crowded)
+            return
+        missing = [v for v in task.voters if v not in task.votes]
+        if not missing:
+            self._place(task, tick, out)
+            return
+        if tick - task.started > P.CLAIM_TICKS:
+            self._withdraw(task, f"no vote within {P.CLAIM_TICKS} ticks from {', '.join(missing)}", tick, out)
+            return
+        out.transmit.append(("*", Claim(info, tuple(missing))))
+
+    def _place(self, task: Task, tick: int, out: Output) -> None:
+        info = task.claim
+        assert info is not None
+        a, b, c = split_task(task.key)
+        behaviour = {"kind": "designer", "origin": [a, b, c], "claim": info.key, "designed": list(info.position)}
+        if self.s.placement == "direct":
+            self.spawned += 1
+            beacon = f"{self.me}.{self.spawned}"
+            out.spawn.append({"position": list(info.position), "behaviour": behaviour})
+            self._placed(task, beacon, "", tick, out)
+        else:
+            from agents.deployment.auction import Auctioneer
+
+            task.placement = Auctioneer(info.key, info.position, {"behaviour": behaviour}, tick)
+            task.status = "place"
+
+    def _placing(self, task: Task, tick: int, inbox: list[tuple[str, Any]], out: Output) -> None:
+        auction = task.placement
+        transmit, _wake = auction.step(tick, inbox)
+        out.transmit.extend(transmit)
+        if auction.status == "delivered":
+            self._placed(task, auction.beacon, auction.winner, tick, out)
+        elif auction.status == "failed":
+            self._withdraw(task, "no deployer delivered the beacon", tick, out)
+        elif (tick - task.started) % P.CLAIM_RENEW == 0 and task.claim is not None:
+            out.transmit.append(("*", Claim(task.claim, ())))  # keep the claim alive while a robot drives
+
+    def _placed(self, task: Task, beacon: str, robot: str, tick: int, out: Output) -> None:
+        info = task.claim
+        assert info is not None
+        out.events.append(("placed", {
+            "key": info.key, "task": task.key, "attempt": task.attempt, "position": list(info.position),
+            "beacon": beacon, "designers": list(split_task(task.key)[:2]), "placement": self.s.placement, "robot": robot,
+        }))
+        out.transmit.append(("*", Release(info.key, "placed", beacon)))
+        self.claims[info.key].status = "placed"
+        self.resolved.append((info.key, "placed"))
+        task.status = "done"
+        self.changed = True
+        self._learn_placed(beacon, split_task(task.key), info.position)
+
+    def _withdraw(self, task: Task, reason: str, tick: int, out: Output, crowded: bool = False) -> None:
+        """Give the claim up (recorded, released); retry later — with the leader's own candidate
+        if the agreed point crowded a beacon although both candidates kept clear of it."""
+        info = task.claim
+        assert info is not None
+        if crowded:
+            task.rule = "lower"
+        out.events.append(("withdrawn", {"key": info.key, "task": task.key, "attempt": task.attempt, "reason": reason}))
+        out.transmit.append(("*", Release(info.key, "withdrawn")))
+        self.claims[info.key].status = "withdrawn"
+        self.resolved.append((info.key, "withdrawn"))
+        self.changed = True
+        self._retry(task, reason, tick, out)
+
+    def _retry(self, task: Task, reason: str, tick: int, out: Output) -> None:
+        task.failures += 1
+        if task.failures > P.MAX_ATTEMPTS:
+            task.status = "dropped"
+            out.events.append(("dropped", {"task": task.key, "reason": f"{task.failures - 1} attempts failed; last: {reason}"}))
+            return
+        task.status = "wait"
+        task.retry_at = tick + P.RETRY_TICKS * (1 << min(task.failures - 1, 4))
+
+    def _finish(self, task: Task, reason: str, out: Output) -> None:
+        task.status = "done"
+        out.events.append(("failed", {"task": task.key, "attempt": task.attempt, "reason": reason}))
+
+    def _blocked(self, task: Task, reason: str, tick: int, out: Output) -> None:
+        """No acceptable point: repair near holes with a smaller exclusion radius, or finish."""
+        out.events.append(("failed", {"task": task.key, "attempt": task.attempt, "reason": reason}))
+        smaller = task.separation * self.s.repair_shrink
+        if smaller >= self.s.repair_floor * self.s.separation * (1 - 1e-12) and len(self._holes(task)):
+            task.separation, task.repair = smaller, True
+            task.status, task.retry_at = "wait", tick + P.REPAIR_DELAY
+        else:
+            task.status = "done"
+
+    # ------------------------------------------------------------------ local map
+
+    def _points(self) -> np.ndarray:
+        if not hasattr(self, "_sample"):
+            self._sample = poly_.sample(self.s.polygon, self.s.per_side)
+        return self._sample
+
+    def _beacons(self) -> tuple[np.ndarray, np.ndarray]:
+        ids = sorted(b for b, k in self.known.items() if k.position is not None)
+        pos = [self.position] + [self.known[b].position for b in ids]
+        cov = [self.covariance] + [self.known[b].covariance for b in ids]
+        return np.stack(pos), np.stack(cov)
+
+    def _holes(self, task: Task) -> np.ndarray:
+        """Sample points within 2 d_max of both designers that no usable triplet covers."""
+        partner = self.known.get(task.partner)
+        if not self.localized or partner is None or partner.position is None:
+            return np.zeros((0, 2))
+        pts = self._points()
+        near = (np.linalg.norm(pts - self.position, axis=1) <= 2 * self.s.d_max) & (
+            np.linalg.norm(pts - partner.position, axis=1) <= 2 * self.s.d_max)
+        pts = pts[near]
+        if not len(pts):
+            return pts
+        pos, cov = self._beacons()
+        with np.errstate(all="ignore"):
+            v = point_variance(pts, pos, cov, self.s.bearing_var, self.s.d_max)
+        return pts[~np.isfinite(v)]
+
+    def _localizable(self, point: np.ndarray) -> bool:
+        pos, cov = self._beacons()
+        with np.errstate(all="ignore"):
+            v = point_variance(point[None], pos, cov, self.s.bearing_var, self.s.self_range)
+        return bool(np.isfinite(v[0]))
+
+    # ------------------------------------------------------------------ voting
+
+    def _judge(self, info: ClaimInfo, leader: str, tick: int) -> tuple[str, str, bool]:
+        """``("ok" | "no" | "wait", reason, crowded)`` for a claim, from what this beacon knows
+        (module doc); ``crowded``: refused because of a beacon, not of a pending claim."""
+        point = np.asarray(info.position)
+        mine = Known(self.position, designed=self.designed)
+        for b, k in [*sorted(self.known.items()), (self.me, mine)]:
+            for w in k.points():
+                d = float(np.linalg.norm(w - point))
+                if d < info.separation:
+                    return "no", f"beacon {b} is {d:.4f} m from it", True
+        wait = ""
+        for key, c in sorted(self.claims.items()):
+            if key == info.key or c.status == "withdrawn":
+                continue
+            d = float(np.linalg.norm(np.asarray(c.info.position) - point))
+            # a placed claim is a beacon: keep this claim's own radius from it; two pending
+            # claims keep the smaller one's (a repair claim may come closer, as its design did)
+            if d >= (info.separation if c.status == "placed" else min(c.info.separation, info.separation)):
+                continue
+            if c.status == "placed":
+                return "no", f"placed claim {key} is {d:.4f} m from it", True
+            stale = c.leader != self.me and tick - c.last > P.CLAIM_LEASE
+            if c.stronger_than(info) or stale:
+                return "no", f"{'silent' if stale else 'stronger'} claim {key} is {d:.4f} m from it", stale
+            wait = key
+        if wait:
+            return "wait", f"weaker claim {wait} pending", False
+        return "ok", "", False
+
+    def _vote(self, tick: int, out: Output) -> None:
+        for key in sorted(self.vote_due):
+            leader = self.vote_due[key]
+            c = self.claims.get(key)
+            if c is None or c.status != "pending":
+                del self.vote_due[key]
+                continue
+            vote = self.votes_given.get(key)
+            if vote is None:
+                verdict, reason, crowded = self._judge(c.info, leader, tick)
+                if verdict == "wait":
+                    continue  # withheld: re-judged at the next step the leader asks again
+                vote = Vote(key, verdict == "ok", reason, crowded)
+                self.votes_given[key] = vote
+            out.transmit.append((leader, vote))
+            del self.vote_due[key]
+
+    # ------------------------------------------------------------------ announcing
+
+    def announcement(self) -> Announce:
+        pending = tuple(c.info for key, c in sorted(self.claims.items()) if c.leader == self.me and c.status == "pending")
+        return Announce(
+            position=None if self.position is None else (float(self.position[0]), float(self.position[1])),
+            covariance=None if self.covariance is None else tuple(_vec(self.covariance)),  # type: ignore[arg-type]
+            hops=self.hops, claim=self.claim, origin=self.origin, need=not self.localized,
+            claims=pending, resolved=tuple(self.resolved[-P.RESOLVED_KEPT:]),
+            designed=(float(self.designed[0]), float(self.designed[1])), round=self.round,
+        )
+
+    def _announce(self, tick: int, out: Output) -> None:
+        if self.changed:
+            self.changed, self.repeats, self.announce_at = False, 0, tick
+        due = self.announce_at is not None and tick >= self.announce_at
+        if due or self.respond:
+            out.transmit.insert(0, ("*", self.announcement()))
+        self.respond = False
+        if due:
+            self.repeats += 1
+            self.announce_at = tick + (1 << (self.repeats - 1)) if self.repeats <= P.ANNOUNCE_REPEATS else None
+            if not self.localized and self.announce_at is None:
+                self.announce_at = tick + (1 << (P.ANNOUNCE_REPEATS - 1))  # keep asking until it can localize
+
+    def _next_wake(self, tick: int) -> int | None:
+        times = [self.announce_at] if self.announce_at is not None else []
+        for task in self.tasks.values():
+            if task.leader:
+                if task.status == "wait" and task.retry_at > tick and self._triplet(task) is not None:
+                    times.append(task.retry_at)
+                elif task.status in ("agree", "claim", "place"):
+                    times.append(tick + 1)
+            elif task.status == "agree" and task.agreement is not None and not task.agreement.done:
+                times.append(tick + 1)
+            if task.agreement is not None and not task.agreement.done and task.status != "dropped":
+                times.append(tick + 1)
+            if not task.leader and task.status == "agree" and not (task.agreement is not None and task.agreement.done):
+                times.append(task.heard + P.PARTNER_TIMEOUT + 1)
+        later = [t for t in times if t > tick]
+        return min(later) if later else None
+
+
+def _anchor_tasks(me: str, anchors: dict[str, tuple[float, float]]) -> list[str]:
+    """The tasks of anchor ``me``: the edges at it of the Delaunay triangles of the anchors."""
+    ids = sorted(anchors)
+    pts = np.asarray([anchors[a] for a in ids], dtype=float)
+    if len(ids) < 3:
+        return []
+    if len(ids) == 3:
+        triangles = [(0, 1, 2)]
+    else:
+        from scipy.spatial import Delaunay
+
+        triangles = [tuple(t) for t in Delaunay(pts).simplices.tolist()]
+    out = []
+    for t in triangles:
+        for i in range(3):
+            a, b, c = ids[t[i]], ids[t[(i + 1) % 3]], ids[t[(i + 2) % 3]]
+            if me in (a, b):
+                out.append(task_key(a, b, c))
+    return sorted(set(out))

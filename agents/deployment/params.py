@@ -88,3 +88,41 @@ HOP_RUNS = 400
 
 TICK_BUDGET_S = 0.050
 """One beacon tick: a candidate design must fit in it (benchmark)."""
+
+# --------------------------------------------------------------------------- the designer protocol
+# (agents.deployment.node), in ticks of the run
+
+ANNOUNCE_REPEATS = 6
+"""A beacon repeats a changed announcement after 1, 2, 4, ... ticks, this many times (lossy radio)."""
+
+AGREE_TICKS = 60
+"""An attempt whose consensus has not decided after this many ticks is retried (partner silent)."""
+
+CLAIM_TICKS = 40
+"""A claim not answered by every voter within this many ticks is withdrawn."""
+
+CLAIM_LEASE = 150
+"""A pending claim not heard of for this many ticks may have been placed: it counts as a beacon."""
+
+CLAIM_RENEW = 20
+"""While a deployer carries a beacon, its claim's leader repeats the claim this often."""
+
+RETRY_TICKS = 10
+"""First back-off before a withdrawn or timed-out attempt is retried (doubles, up to 16x)."""
+
+MAX_ATTEMPTS = 8
+"""Failed attempts after which a task is dropped (recorded)."""
+
+REPAIR_DELAY = 30
+"""A task with no acceptable point retries with a smaller exclusion radius after this many ticks
+(so the growth front fills what it can first, as the library repairs only once stalled)."""
+
+PARTNER_TIMEOUT = 300
+"""A partner that has not heard its leader on a task for this many ticks drops it (recorded)."""
+
+RESOLVED_KEPT = 8
+"""Announcements carry this many of the beacon's most recently resolved claims."""
+
+RELOCALIZE = 0.8
+"""A placed beacon localizes itself again when a triplet it has come to know predicts less than
+this fraction of its current variance (its first neighbours are rarely its best)."""

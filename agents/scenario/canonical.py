@@ -36,6 +36,8 @@ def _emit(table: dict[str, Any], name: str, header: str, out: list[str]) -> None
         out.append("")
         out.append(header)
     for key, value in table.items():
+        if value is None:
+            continue  # TOML has no null: an absent key is the schema's None default
         if not isinstance(value, dict) and not _is_table_array(value):
             out.append(f"{key} = {_toml_value(value)}")
     for key, value in table.items():

@@ -25,6 +25,7 @@ from agents.scenario.schema import (
     Loss,
     RobotPath,
     Scenario,
+    deployment_separation,
     WaypointPath,
 )
 from bus.keys import check_name
@@ -78,7 +79,7 @@ def loads(data: bytes | str, source: str = "<string>", search: str | None = None
     return validate(with_behaviours(scenario, source, search), source)
 
 
-def _agent_behaviour(agent: Any, kind: str, where: str, source: str) -> Any:
+def _agent_behaviour(agent: Any, kind: str, where: str, source: str, default: str | None = None) -> Any:
     """``agent`` with its ``behaviour`` table validated into its behaviour's params Struct (and a
     robot's ``body`` resolved); raises :class:`ScenarioError` naming the dotted key."""
     from agents import behaviours
@@ -88,7 +89,7 @@ def _agent_behaviour(agent: Any, kind: str, where: str, source: str) -> Any:
         # Resolved already (every layer may resolve a scenario it was handed): nothing to redo.
         return agent
     if raw is None:
-        raw = {"kind": behaviours.default(kind)}
+        raw = {"kind": default or behaviours.default(kind)}
     if isinstance(raw, msgspec.Struct):
         name = raw.__struct_config__.tag
         raw = msgspec.to_builtins(raw)
@@ -132,8 +133,14 @@ def with_behaviours(s: Scenario, source: str = "<scenario>", search: str | None 
         behaviours.load_plugins(s.plugins, search)
     except ImportError as exc:
         raise ScenarioError(f"{source}: plugins: {exc}") from None
-    beacons = tuple(_agent_behaviour(b, "beacon", f"beacons[{i}]", source) for i, b in enumerate(s.beacons))
-    robots = tuple(_agent_behaviour(r, "robot", f"robots[{i}]", source) for i, r in enumerate(s.robots))
+    # With a [deployment] table the beacons design and the deployers carry, unless they say otherwise.
+    beacon_default = "designer" if s.deployment is not None else None
+    deployers = {d.id for d in s.deployment.deployers} if s.deployment is not None else set()
+    beacons = tuple(_agent_behaviour(b, "beacon", f"beacons[{i}]", source, beacon_default) for i, b in enumerate(s.beacons))
+    robots = tuple(
+        _agent_behaviour(r, "robot", f"robots[{i}]", source, "deployer" if r.id in deployers else None)
+        for i, r in enumerate(s.robots)
+    )
     return msgspec.structs.replace(s, beacons=beacons, robots=robots)
 
 
@@ -240,6 +247,9 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
             f"got {len(s.beacons)} (or set localize = false)"
         )
 
+    if s.deployment is not None:
+        yield from _deployment_problems(s, seen, mission if mission_ok else None)
+
     if s.duration < s.dt:
         yield "duration", f"{s.duration} s is shorter than one tick (dt = {s.dt} s)"
 
@@ -261,6 +271,30 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
                     yield key, f"agent {agent_id!r} is already in {member[agent_id]}"
                 else:
                     member[agent_id] = f"{where}.groups[{g}]"
+
+
+def _deployment_problems(s: Scenario, seen: dict[str, str], mission: np.ndarray | None) -> Iterator[tuple[str, str]]:
+    """The ``[deployment]`` table's checks beyond the schema (anchors, deployers, radii)."""
+    d = s.deployment
+    assert d is not None
+    if len(s.beacons) < 3:
+        yield "beacons", f"[deployment] grows the network from the scenario's beacons (the anchors): needs at least 3, got {len(s.beacons)}"
+    separation = deployment_separation(d)
+    if separation > d.d_max:
+        yield "deployment.separation", f"{separation} m exceeds d_max ({d.d_max} m): no candidate could ever be acceptable"
+    robots = {r.id: r for r in s.robots}
+    ids: set[str] = set()
+    for i, deployer in enumerate(d.deployers):
+        key = f"deployment.deployers[{i}].id"
+        if deployer.id not in robots:
+            yield key, f"unknown robot id {deployer.id!r} (robots: {', '.join(robots) or 'none'})"
+        elif deployer.id in ids:
+            yield key, f"robot {deployer.id!r} is listed twice"
+        ids.add(deployer.id)
+    if d.placement == "carried" and not d.deployers:
+        yield "deployment.deployers", 'placement = "carried" needs at least one deployer robot'
+    if d.placement == "direct" and d.deployers:
+        yield "deployment.deployers", 'deployers carry beacons only with placement = "carried"'
 
 
 def validate(s: Scenario, source: str = "<scenario>") -> Scenario:

@@ -74,9 +74,10 @@ from typing import Annotated, Any, Literal, Union
 import msgspec
 import numpy as np
 
+from agents.deployment import params as deploy
 from agents.localization import params as thesis
 from agents import polygon
-__all__ = ["TAU", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Scenario", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
+__all__ = ["TAU", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Scenario", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi
 
@@ -252,6 +253,63 @@ class Localization(_Schema):
     method: Literal["best", "fused", "lsq"] = "best"
 
 
+# --------------------------------------------------------------------------- deployment
+
+
+class Deployer(_Schema):
+    """A robot that carries beacons to their designed locations (``placement = "carried"``)."""
+
+    id: str
+    capacity: Count = 10
+
+
+class Deployment(_Schema):
+    """Beacons that deploy beacons (thesis ch. 4, Sec. 6.2): the ``[deployment]`` table.
+
+    The scenario's beacons are the anchors (>= 3, inside the mission); with this table they
+    run the ``designer`` behaviour (:mod:`agents.behaviours.designer`). Each edge of the
+    anchors' triangles is a design task of its two beacons (Fig. 29): both design a candidate
+    with Algorithm ``algorithm`` (4 or 5) within ``d_max`` (m) of both, at least ``separation``
+    (m; default d_max / sqrt(3)) from every beacon and claim they know, and agree on it by the
+    acknowledged consensus; the lower id claims it from its neighbours and places it.
+    ``placement``: ``"direct"`` (the new beacon appears at the agreed point, Sec. 6.2) or
+    ``"carried"`` (the ``deployers``, robots with a ``capacity`` of beacons, bid for the job and
+    the winner drops it where it really is). A new beacon localizes itself from the beacons
+    within ``self_range`` (m; default 2 d_max) and becomes a designer. A task whose candidate
+    set is empty while its neighbourhood has holes is retried with the exclusion radius shrunk
+    by ``repair_shrink`` down to ``repair_floor`` x separation: no two beacons are ever closer
+    than that. ``refine``: beacons re-estimate their positions jointly with their neighbours
+    from all the bearings between them (:mod:`agents.deployment.refine`). ``budget``: beacons
+    to add at most. ``stop``: ``"covered"`` ends the run once every task is finished (or the
+    budget is spent), ``"duration"`` runs the whole duration. ``threshold`` (m^2) and
+    ``per_side`` (sample points per side of the mission's box) are the quality metrics'.
+    """
+
+    algorithm: Literal[4, 5] = 5
+    d_max: Positive = deploy.D_MAX
+    threshold: Positive = deploy.GOOD_VARIANCE
+    budget: Count = deploy.BUDGET
+    placement: Literal["direct", "carried"] = "direct"
+    deployers: tuple[Deployer, ...] = ()
+    refine: bool = False
+    stop: Literal["covered", "duration"] = "covered"
+    separation: Positive | None = None
+    self_range: Positive | None = None
+    repair_shrink: Annotated[float, msgspec.Meta(gt=0.0, lt=1.0)] = deploy.REPAIR_SHRINK
+    repair_floor: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = deploy.REPAIR_FLOOR
+    per_side: Annotated[int, msgspec.Meta(ge=2)] = deploy.GRID_POINTS
+
+
+def deployment_separation(d: Deployment) -> float:
+    """The exclusion radius of designs, m (default d_max / sqrt(3), ``params.SEPARATION``)."""
+    return d.separation if d.separation is not None else d.d_max / math.sqrt(3.0)
+
+
+def deployment_self_range(d: Deployment) -> float:
+    """How far a beacon's bearing sensor sees other beacons, m (default 2 d_max)."""
+    return d.self_range if d.self_range is not None else 2.0 * d.d_max
+
+
 class Scenario(_Schema):
     """One run: mission polygon, agents, sensors, radio, tick length, duration, seed.
 
@@ -270,6 +328,7 @@ class Scenario(_Schema):
     sensors: Sensors = Sensors()
     radio: Radio = Radio()
     localization: Localization = Localization()
+    deployment: Deployment | None = None
 
 
 

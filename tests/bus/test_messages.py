@@ -40,6 +40,7 @@ def samples():
             spec={"id": "r1.1", "position": [0.5, 0.5]}, pose=(0.5, 0.5, 0.0),
         ),
         keys.LEAVE: messages.Leave(sim_ns=300, tick=3, id="r1"),
+        keys.EVENT: messages.Event(sim_ns=300, tick=3, agent="b1", kind="placed", data={"position": [0.25, 0.5], "beacon": "b1.1"}),
     }
 
 
