@@ -147,7 +147,8 @@ class StepResult(msgspec.Struct):
     timer; ignored unless > the current tick). ``spawn``: agents to start (they join at the
     next tick). ``leave``: this agent is finished and leaves after this tick. ``events``:
     ``(kind, data)`` pairs published on ``event/<me>`` (:class:`bus.messages.Event`), the
-    record of what the behaviour decided and from what.
+    record of what the behaviour decided and from what. ``idle``: an agent woken every tick has
+    nothing to do until a message arrives (a run that ends when quiet may end).
     """
 
     actuation: tuple[float, ...] | None = None
@@ -157,6 +158,7 @@ class StepResult(msgspec.Struct):
     spawn: list[SpawnRequest] = []
     leave: bool = False
     events: list[tuple[str, dict[str, Any]]] = []
+    idle: bool = False
 
 
 class Behaviour(Protocol):
@@ -318,7 +320,8 @@ class AgentCore:
         wake = min((w for w in (due, timer) if w is not None), default=None)
         actuation = None if result.actuation is None else tuple(float(a) for a in result.actuation)
         t.publish(keys.DONE, me, Done(sim_ns=sim_ns, tick=tick, agent=me, actuation=actuation, sent=sent,
-                                      wake=wake, spawn=spawn, leave=bool(result.leave) and not final))
+                                      wake=wake, spawn=spawn, leave=bool(result.leave) and not final,
+                                      idle=bool(result.idle)))
         self.last_ns = sim_ns
         self.tick = tick + 1
         if final or result.leave:

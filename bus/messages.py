@@ -154,6 +154,7 @@ class Done(msgspec.Struct, frozen=True):
     wake: int | None = None
     spawn: list[Spawn] = []
     leave: bool = False
+    idle: bool = False
 
 
 class Join(msgspec.Struct, frozen=True):

@@ -116,7 +116,7 @@ def execute_inproc(
     finally:
         wall_s = time.monotonic() - run_t0
         if stopped == "completed":
-            completed = last
+            completed = clock.last  # the scenario's last tick, or earlier when the run went quiet
         for core in cores.values():
             core.transport.publish(keys.STATS, core.me, core.stats())
         world.publish(keys.STATS, "world", clock.stats())

@@ -35,6 +35,8 @@ BATCH = 48
 START_TIMEOUT_S = 60.0
 #: Wall seconds the recorder gets to finish the file after ``control/stop``.
 RECORDER_FINISH_S = 60.0
+#: Wall seconds the launcher waits, after the world exited, for the final Tick it published.
+FINAL_TICK_S = 10.0
 #: Routers the launcher runs by default: one. With shared memory off (``bus.session.config``)
 #: one router took 1040 clients. At 1000 agents on 2 cores, four routers (~250 agents each)
 #: were not clearly faster (RTF 0.13-0.23 over three runs, against 0.13-0.23 through one; noisy
@@ -175,6 +177,7 @@ def execute(
     agents = scn.agent_ids(s)  # grows as agents join
     last_tick = scn.n_ticks(s)
     completed = -1
+    final_tick: int | None = None
     stopped = "completed"
     t0 = time.monotonic()
     alive_s = float("nan")
@@ -294,6 +297,8 @@ def execute(
                     t = bus.decode(payload, tick_type, "clock")
                     if t is not None:
                         completed = max(completed, t.tick)
+                        if t.final:
+                            final_tick = t.tick
                         if progress is not None:
                             progress(t.tick, last_tick)
                     try:
@@ -313,8 +318,18 @@ def execute(
             # Agents finish by themselves after the final tick; anything left is stopped.
             if stopped == "completed":
                 # The world exits 0 only after its final tick; the last Tick samples may still be
-                # in flight here, and the stop/stats times below are recorded content.
-                completed = last_tick
+                # in flight here, and the stop/stats times below are recorded content. The final
+                # tick is the scenario's last unless the run went quiet earlier (control/quiet):
+                # then wait for that Tick (it was published before the world exited).
+                deadline = time.monotonic() + FINAL_TICK_S
+                while final_tick is None and time.monotonic() < deadline:
+                    try:
+                        t = bus.decode(ticks.get(timeout=0.1), tick_type, "clock")
+                    except queue.Empty:
+                        continue
+                    if t is not None and t.final:
+                        final_tick = t.tick
+                completed = final_tick if final_tick is not None else last_tick
                 supervisor.wait(agents, 30.0)
             supervisor.terminate(agents + ["world"])
             for name, code in supervisor.failures():

@@ -781,8 +781,6 @@ class Designer:
                     times.append(tick + 1)
             elif task.status == "agree" and task.agreement is not None and not task.agreement.done:
                 times.append(tick + 1)
-            if task.agreement is not None and not task.agreement.done and task.status != "dropped":
-                times.append(tick + 1)
             if not task.leader and task.status == "agree" and not (task.agreement is not None and task.agreement.done):
                 times.append(task.heard + P.PARTNER_TIMEOUT + 1)
         later = [t for t in times if t > tick]

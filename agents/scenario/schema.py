@@ -77,7 +77,7 @@ import numpy as np
 from agents.deployment import params as deploy
 from agents.localization import params as thesis
 from agents import polygon
-__all__ = ["TAU", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Scenario", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
+__all__ = ["TAU", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi
 
@@ -333,6 +333,11 @@ class Scenario(_Schema):
 
 
 # --------------------------------------------------------------------------- derived facts
+
+
+def ends_when_quiet(s: Scenario) -> bool:
+    """Whether the run ends once nothing can happen any more (``[deployment] stop = "covered"``)."""
+    return s.deployment is not None and s.deployment.stop == "covered"
 
 
 def n_ticks(s: Scenario) -> int:

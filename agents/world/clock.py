@@ -13,6 +13,10 @@ Nothing here reads a clock itself: the driver hands the clock a wall-time functi
 in-process: no process can stall there), and it only bounds how long the clock waits for a ``hello`` or a ``Done`` before it records the
 agent as ``stalled``, or for a vanished agent's ``Done`` before it records it as ``crashed``.
 Those are the only wall-clock decisions, and each is recorded on ``control/*``.
+
+A scenario whose ``[deployment]`` stops when ``"covered"`` ends early once nothing can happen
+any more (``control/quiet``): no transmission in flight, no timer set, every agent woken every
+tick ``idle``. Beacon spawns beyond the deployment budget are refused (``control/refused``).
 """
 
 from __future__ import annotations
@@ -74,6 +78,10 @@ class Clock:
         self.phase = "hello"  # "hello" -> "done" -> ("hello" | "over")
         self.since = 0.0  # wall time the current wait began
         self.over = False
+        # [deployment]: beacons that may still join, and whether the run ends once nothing can happen
+        self.budget = s.deployment.budget if s.deployment is not None else None
+        self.added = 0
+        self.quiet = scn.ends_when_quiet(s)
 
     # ------------------------------------------------------------------ wiring
 
@@ -219,7 +227,9 @@ class Clock:
         final = tick >= self.last
         spawns: list[tuple[str, Spawn]] = []
         leaving: list[str] = []
+        idle = True
         for agent, message in sorted(self.done.items()):
+            idle = idle and (message.idle or not w.agents[agent].behaviour.every_tick) and not message.sent
             self.outbox.extend((agent, seq, dst) for seq, dst in message.sent)
             if message.wake is not None:
                 self.wake[agent] = message.wake
@@ -235,6 +245,11 @@ class Clock:
             self.t.publish(keys.CONTROL, "end", Control(sim_ns=self.sim_ns, verb="end", process="world"))
             self.over = True
             return
+        if self.quiet and idle and not (spawns or leaving or self.outbox or self.wake) and tick + 1 < self.last:
+            # Nothing can happen any more: no message in flight, no timer, every agent idle.
+            # The next tick is the last (everyone is woken for it, as at any final tick).
+            self.last = tick + 1
+            self._control("quiet", "world", f"nothing left to happen after tick {tick}: the run ends at tick {self.last}")
         for agent in leaving:
             self.t.publish(keys.LEAVE, agent, Leave(sim_ns=self.sim_ns, tick=tick, id=agent))
         w.advance()
@@ -265,6 +280,8 @@ class Clock:
             else:
                 spec["pose"] = [x, y, theta]
         try:
+            if spawn.kind == "beacon" and self.budget is not None and self.added >= self.budget:
+                raise scn.ScenarioError(f"{spawn.id}: the deployment budget of {self.budget} beacons is spent")
             if spawn.id in self.ever:
                 raise scn.ScenarioError(f"{spawn.id}: id: agent id {spawn.id!r} is taken")
             keys.check_name(spawn.id, "agent id")
@@ -276,6 +293,7 @@ class Clock:
             self._control("refused", parent, str(exc))
             return
         self.ever.add(agent.id)
+        self.added += spawn.kind == "beacon"
         added = w.add(agent, spawn.kind)
         self.live.append(agent.id)
         if agent.id not in self.hello:
