@@ -15,11 +15,7 @@ import numpy as np
 from agents import behaviours
 from agents import polygon as poly_
 from agents import scenario as scn
-try:  # TEMP until auction lands
-    from agents.deployment import auction
-    _AUCTION = auction.BODIES
-except ImportError:
-    _AUCTION = ()
+from agents.deployment import auction
 from agents.deployment import messages as dm
 from agents.deployment.node import Designer, Settings
 from bus import lockstep
@@ -69,7 +65,7 @@ class DesignerBehaviour:
             body = message.body
             if isinstance(body, dm.BODIES):
                 inbox.append((message.src, body))
-            elif _AUCTION and isinstance(body, _AUCTION):
+            elif isinstance(body, auction.BODIES):
                 placement.setdefault(body.key, []).append((message.src, body))
             elif isinstance(body, PositionRequest) and self.id in body.wanted and message.src not in askers:
                 askers.append(message.src)
@@ -94,7 +90,7 @@ behaviours.register(behaviours.BehaviourSpec(
     params=DesignerParams,
     factory=DesignerBehaviour,
     kinds=("beacon",),
-    bodies=(*dm.BODIES, *_AUCTION, PositionRequest, PositionReply),
+    bodies=(*dm.BODIES, *auction.BODIES, PositionRequest, PositionReply),
     sensors=("bearings",),
     body="static",
 ))

@@ -9,6 +9,7 @@
 - `auction`: carried placement, robots bid for jobs (`Auctioneer` / `Bidder` state machines, radio bodies).
 - `network`: a growing network whose beacons localize themselves and carry their covariance.
 - `growth`: grow a network with each strategy (triangle grid, Random, Max, Grid, Alg. 4, Alg. 5).
+- `refine`: distributed refinement of the beacons' positions from all their bearings (forward sweep).
 - `experiment`, `bench`: `swarm experiment deployment`, `swarm bench deployment`.
 
 Omega itself (validation, membership, sampling) is `agents.polygon`.
@@ -39,6 +40,15 @@ from agents.deployment.quality import (
     triplet_covariance,
     visible_counts,
 )
+from agents.deployment.refine import (
+    Refined,
+    Refinement,
+    corridor,
+    frame_covariance,
+    refine_anchors,
+    refine_network,
+    refine_step,
+)
 
 __all__ = [
     "ALGORITHMS",
@@ -54,13 +64,17 @@ __all__ = [
     "Network",
     "Offer",
     "Quality",
+    "Refined",
+    "Refinement",
     "Step",
     "acceptable",
     "add_beacon_variance",
     "arrangement_points",
     "candidate_triplets",
     "circle_distance",
+    "corridor",
     "design_candidate",
+    "frame_covariance",
     "grow",
     "lattice",
     "lattice_density",
@@ -70,6 +84,9 @@ __all__ = [
     "objective",
     "placement_quality",
     "point_variance",
+    "refine_anchors",
+    "refine_network",
+    "refine_step",
     "self_localize",
     "simulate",
     "singular_distance",

@@ -49,6 +49,9 @@ class Announce(msgspec.Struct, frozen=True, tag="announce"):
     bearings: tuple[tuple[str, float], ...] = ()
     round: int = 0  # refinement round of this estimate (0: self-localization)
     designed: Vec | None = None  # where it was meant to stand (its claim's point; an anchor's own)
+    want: tuple[str, ...] = ()  # beacons it needs to hear from (to design a task): they announce
+    born: int = 0  # the tick it joined (anchors 0): beacons localize only from older ones
+    closed: tuple[tuple[str, int], ...] = ()  # its recent attempts ended without a claim: (task, attempt)
 
 
 class Offer(msgspec.Struct, frozen=True, tag="offer"):

@@ -59,10 +59,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import msgspec
 import numpy as np
 
 from agents import polygon as poly_
 from agents.deployment import consensus as cons
+from agents.deployment.auction import Auctioneer
 from agents.deployment import params as P
 from agents.deployment.design import design_candidate
 from agents.deployment.messages import Announce, Claim, ClaimInfo, Offer, Refuse, Release, Vote
@@ -121,6 +123,8 @@ class Known:
     designed: np.ndarray | None = None
     round: int = 0
     bearings: dict[str, float] = field(default_factory=dict)
+    heard: bool = False  # it announced itself (else only others spoke of it: it may never have joined)
+    born: int = 0
 
     def where(self) -> np.ndarray | None:
         """Its believed position, else where it was meant to be."""
@@ -168,6 +172,7 @@ class Task:
     heard: int = 0  # partner: tick the leader was last heard of on this task
     rule: str = "average"  # the attempt's agreement rule (consensus): "lower" after a crowded average
     placement: Any = None  # carried: the auction
+    delivered: int | None = None  # carried: tick the robot reported the drop
 
 
 @dataclass
@@ -208,6 +213,7 @@ class Designer:
         self.votes_given: dict[str, Vote] = {}
         self.vote_due: dict[str, str] = {}  # claim key -> leader, votes to send or withheld
         self.resolved: list[tuple[str, str]] = []  # own claims, most recent last
+        self.closed: list[tuple[str, int]] = []  # attempts it led that ended without a claim
         self.spawned = 0
         self.failures = 0  # numerics that failed and were skipped
         self.changed = True  # announce at the next step
@@ -215,7 +221,12 @@ class Designer:
         self.repeats = 0
         self.respond = False
         self.started = False
+        self.born = 0
         self.heard_new = False
+        self.placed_as: dict[str, str] = {}  # claim key -> the beacon placed for it
+        self.auctions: dict[str, Any] = {}  # claim key -> its Auctioneer (carried placement)
+        self.wanting: dict[str, int] = {}  # beacon -> times asked for (``Announce.want``)
+        self.want_at = 0
         if anchor:
             for task in _anchor_tasks(me, anchors or {me: tuple(self.designed)}):
                 self._add_task(task)
@@ -245,8 +256,8 @@ class Designer:
             return
         a, b, c = origin
         done = self.tasks.get(task_key(a, b, c))
-        if done is not None and done.status not in ("done",):
-            done.status = "done"
+        if done is not None and done.status not in ("done", "place"):
+            done.status = "done"  # a leader placing by robot records the placement itself (_placing)
         if self.me == a:
             self._add_task(task_key(a, beacon, b))
         elif self.me == b:
@@ -263,9 +274,15 @@ class Designer:
                 if key != skip and c.status != "withdrawn"]
         return np.asarray(pts, dtype=float).reshape(-1, 2)
 
-    def _triplet(self, task: Task):
+    def _triplet(self, task: Task, tick: int | None = None):
+        """The triplet's beliefs ``((3, 2), (3, 2, 2))``, or None; with ``tick``, ask (``want``)
+        for the beacons it lacks."""
         p, t = self.known.get(task.partner), self.known.get(task.third)
         if not self.localized or p is None or t is None or p.position is None or t.position is None:
+            if tick is not None:
+                for b, k in ((task.partner, p), (task.third, t)):
+                    if k is None or k.position is None:
+                        self.wanting.setdefault(b, 0)
             return None
         pos = np.stack([self.position, p.position, t.position])
         cov = np.stack([self.covariance, p.covariance, t.covariance])
@@ -301,7 +318,7 @@ class Designer:
             for beacon, angle in bearings.items():
                 self.bearings.setdefault(beacon, float(angle))
         if not self.started:
-            self.started = True
+            self.started, self.born = True, tick
             if self.anchor:
                 self._event_localized(out, [])
         offers: dict[str, list[tuple[str, Offer]]] = {}
@@ -325,6 +342,8 @@ class Designer:
                 votes.setdefault(body.key, []).append((src, body))
             elif isinstance(body, Release):
                 self._resolve(body.key, body.outcome, body.beacon, tick)
+        for b in [b for b, k in self.known.items() if b in self.wanting and k.position is not None]:
+            del self.wanting[b]
         if not self.anchor and (not self.localized or self.heard_new):
             self._localize(out)
         self.heard_new = False
@@ -336,7 +355,17 @@ class Designer:
             if task.leader:
                 self._lead(task, tick, offers.get(key, []), refuses.get(key, []), votes, placement_inbox or {}, out)
             else:
-                self._partner_timeout(task, tick, out)
+                if key not in offers and task.status == "agree" and task.agreement is not None and not task.agreement.done:
+                    self._consensus(task, [], tick, out)  # repeat until both facts hold (consensus)
+                self._partner_timeout(task, tick, refuses.get(key, []), out)
+        for key, inbox in sorted((placement_inbox or {}).items()):
+            auction = self.auctions.get(key)
+            if auction is not None and auction.status in ("delivered", "failed") or (
+                    auction is not None and self.claims.get(key) is not None and self.claims[key].status != "pending"):
+                # a finished auction still answers: receipts for repeated reports, revokes
+                transmit, _ = auction.step(tick, inbox)
+                out.transmit.extend(transmit)
+                out.events.extend(auction.events)
         self._vote(tick, out)
         self._announce(tick, out)
         out.wake = self._next_wake(tick)
@@ -347,6 +376,8 @@ class Designer:
     def _hear_announce(self, src: str, a: Announce, tick: int) -> None:
         new = src not in self.known
         k = self.known.setdefault(src, Known())
+        k.heard = True
+        k.born = a.born
         if a.position is not None and a.covariance is not None:
             if k.position is None:
                 self.heard_new = True  # a new localized neighbour: maybe a better triplet
@@ -358,7 +389,7 @@ class Designer:
             k.designed = np.asarray(a.designed, dtype=float)
         if a.bearings:
             k.bearings = {b: float(angle) for b, angle in a.bearings}
-        if new or a.need:
+        if new or a.need or self.me in a.want:
             self.respond = True
         if a.claim:
             self._resolve(a.claim, "placed", src, tick)
@@ -368,6 +399,10 @@ class Designer:
             self._note_claim(info, src, tick)
         for key, outcome in a.resolved:
             self._resolve(key, outcome, "", tick)
+        for task_id, attempt in a.closed:
+            mine = self.tasks.get(task_id)
+            if mine is not None and not mine.leader and mine.attempt == attempt and mine.status == "agree":
+                mine.status = "done"
 
     def _note_claim(self, info: ClaimInfo, leader: str, tick: int) -> None:
         c = self.claims.get(info.key)
@@ -377,6 +412,8 @@ class Designer:
             c.last = max(c.last, tick)
 
     def _resolve(self, key: str, outcome: str, beacon: str, tick: int) -> None:
+        if outcome == "placed" and beacon:
+            self.placed_as.setdefault(key, beacon)
         c = self.claims.get(key)
         if c is not None:
             if c.status == "pending":
@@ -385,6 +422,9 @@ class Designer:
         else:
             where = None
         self.vote_due.pop(key, None)
+        mine = self.tasks.get(claim_task(key)[0])
+        if mine is not None and not mine.leader:
+            mine.heard = max(mine.heard, tick)
         if outcome == "placed" and beacon:
             task, _ = claim_task(key)
             self._learn_placed(beacon, split_task(task), where)
@@ -402,12 +442,12 @@ class Designer:
 
     def _localize(self, out: Output) -> None:
         """ToTal from the best triplet of heard-and-measured beacons within self_range (module doc)."""
-        # Once localized, only beacons of fewer hops than its own: fixes then only ever lower a
-        # beacon's hop count, so no two beacons ever localize from each other (a loop would feed
-        # a covariance back into itself and shrink it without a measurement).
+        # Only beacons older than itself (joined earlier; ties by id), as the library's growth
+        # uses the beacons already there: no two beacons ever localize from each other (a loop
+        # would feed a covariance back into itself and shrink it without a measurement).
+        me = (self.born, self.me)
         ids = sorted(b for b, k in self.known.items()
-                     if k.position is not None and b in self.bearings
-                     and (not self.localized or k.hops < self.hops)
+                     if k.position is not None and b in self.bearings and (k.born, b) < me
                      and np.linalg.norm(k.position - self.designed) <= self.s.self_range)
         if len(ids) < 3:
             return
@@ -447,8 +487,8 @@ class Designer:
         task.heard = tick
         newest = max(o.attempt for _, o in offers)
         if newest > task.attempt:
-            if self._triplet(task) is None:
-                return  # cannot design yet: the leader repeats its offer
+            if self._triplet(task, tick) is None:
+                return  # cannot design yet (it asks for what it lacks): the leader repeats its offer
             task.attempt = newest
             task.status, task.refused, task.agreement, task.decided_at = "agree", "", None, None
             first = next(o for _, o in offers if o.attempt == newest)
@@ -482,14 +522,18 @@ class Designer:
                 "own": list(a.value), "peer": list(a.peer_value), "rule": a.rule, "rounds": tick - task.started + 1,
             }))
 
-    def _partner_timeout(self, task: Task, tick: int, out: Output) -> None:
-        """A partner whose agreement broke off (the leader went silent mid-way) drops the task; one
-        whose agreement is complete has nothing left to do: placing is the leader's."""
-        if task.status == "agree" and task.agreement is not None and task.agreement.done:
-            task.status = "done"
-        elif task.status == "agree" and tick - task.heard > P.PARTNER_TIMEOUT:
+    def _partner_timeout(self, task: Task, tick: int, refuses: list[Refuse], out: Output) -> None:
+        """A partner waits for the outcome of its agreement (a claim, its release, the placed
+        beacon, or the leader closing the attempt); a leader silent that long has died or been
+        cut off: the task is dropped (recorded), never half-placed."""
+        if task.status != "agree":
+            return
+        if any(r.attempt == task.attempt for r in refuses):
+            task.status = "done"  # the leader closed this attempt (its own "failed" says why)
+        elif tick - task.heard > P.PARTNER_TIMEOUT:
             task.status = "dropped"
-            out.events.append(("dropped", {"task": task.key, "reason": f"leader {task.partner} silent for {P.PARTNER_TIMEOUT} ticks"}))
+            when = "after" if task.agreement is not None and task.agreement.done else "during"
+            out.events.append(("dropped", {"task": task.key, "reason": f"leader {task.partner} silent for {P.PARTNER_TIMEOUT} ticks {when} the agreement"}))
 
     # ------------------------------------------------------------------ leader side
 
@@ -502,7 +546,10 @@ class Designer:
                 self._consensus(task, current, tick, out)  # a finished node still answers its peer
             return
         if task.status == "wait":
-            if tick < task.retry_at or self._triplet(task) is None:
+            if tick < task.retry_at or self._triplet(task, tick) is None:
+                return
+            if task.repair and not len(self._holes(task)):
+                self._finish(task, "repair: the holes near it are covered now", out)
                 return
             task.attempt += 1
             task.agreement, task.decided_at, task.claim, task.votes = None, None, None, {}
@@ -551,11 +598,14 @@ class Designer:
             # the leader's candidate, at once (no claim was made: nothing to release).
             out.events.append(("failed", {"task": task.key, "attempt": task.attempt, "reason": f"agreed average crowds: {reason}"}))
             task.rule, task.status, task.retry_at = "lower", "wait", tick + 1
+            self._close(task, "agreed average crowds a beacon", out)
             return
         task.claim = info
         reach = self.s.d_max + task.separation
+        # Only beacons heard from vote: one known only from a release may never have joined (its
+        # drop refused); it keeps its place in the taken set all the same.
         task.voters = tuple(sorted(b for b, k in self.known.items()
-                                   if k.where() is not None and np.linalg.norm(k.where() - point) <= reach))
+                                   if k.heard and k.where() is not None and np.linalg.norm(k.where() - point) <= reach))
         task.votes = {}
         task.status, task.started = "claim", tick
         self.claims[key] = KnownClaim(task.claim, self.me, tick)
@@ -596,20 +646,30 @@ class Designer:
             out.spawn.append({"position": list(info.position), "behaviour": behaviour})
             self._placed(task, beacon, "", tick, out)
         else:
-            from agents.deployment.auction import Auctioneer
-
-            task.placement = Auctioneer(info.key, info.position, {"behaviour": behaviour}, tick)
-            task.status = "place"
+            task.placement = self.auctions[info.key] = Auctioneer(info.key, info.position, {"behaviour": behaviour}, tick)
+            task.delivered = None
+            task.status, task.started = "place", tick
+            self._placing(task, tick, [], out)
 
     def _placing(self, task: Task, tick: int, inbox: list[tuple[str, Any]], out: Output) -> None:
         auction = task.placement
-        transmit, _wake = auction.step(tick, inbox)
+        transmit, _ = auction.step(tick, inbox)
         out.transmit.extend(transmit)
-        if auction.status == "delivered":
-            self._placed(task, auction.beacon, auction.winner, tick, out)
+        out.events.extend(auction.events)
+        key = claim_key(task.key, task.attempt)
+        if key in self.placed_as:
+            # Placed once the new beacon itself announces: a robot's report alone is not enough
+            # (a drop outside the mission is refused by the world, and no beacon ever joins).
+            self._placed(task, self.placed_as[key], auction.winner or "", tick, out)
+        elif auction.status == "delivered":
+            if task.delivered is None:
+                task.delivered = tick
+            elif tick - task.delivered > P.DELIVERY_TICKS:
+                self._withdraw(task, f"{auction.beacon}, reported dropped by {auction.winner}, never announced itself", tick, out)
         elif auction.status == "failed":
             self._withdraw(task, "no deployer delivered the beacon", tick, out)
-        elif (tick - task.started) % P.CLAIM_RENEW == 0 and task.claim is not None:
+        elif tick - task.started >= P.CLAIM_RENEW and task.claim is not None:
+            task.started = tick
             out.transmit.append(("*", Claim(task.claim, ())))  # keep the claim alive while a robot drives
 
     def _placed(self, task: Task, beacon: str, robot: str, tick: int, out: Output) -> None:
@@ -645,6 +705,7 @@ class Designer:
         if task.failures > P.MAX_ATTEMPTS:
             task.status = "dropped"
             out.events.append(("dropped", {"task": task.key, "reason": f"{task.failures - 1} attempts failed; last: {reason}"}))
+            self._close(task, "dropped by the leader", out)
             return
         task.status = "wait"
         task.retry_at = tick + P.RETRY_TICKS * (1 << min(task.failures - 1, 4))
@@ -652,6 +713,14 @@ class Designer:
     def _finish(self, task: Task, reason: str, out: Output) -> None:
         task.status = "done"
         out.events.append(("failed", {"task": task.key, "attempt": task.attempt, "reason": reason}))
+        self._close(task, reason, out)
+
+    def _close(self, task: Task, reason: str, out: Output) -> None:
+        """Tell the partner this attempt ends without a claim (it waits for an outcome)."""
+        if task.agreement is not None:
+            out.transmit.append((task.partner, Refuse(task.key, task.attempt, reason)))
+            self.closed.append((task.key, task.attempt))  # and in its announcements, repeated
+            self.changed = True
 
     def _blocked(self, task: Task, reason: str, tick: int, out: Output) -> None:
         """No acceptable point: repair near holes with a smaller exclusion radius, or finish."""
@@ -754,17 +823,24 @@ class Designer:
             position=None if self.position is None else (float(self.position[0]), float(self.position[1])),
             covariance=None if self.covariance is None else tuple(_vec(self.covariance)),  # type: ignore[arg-type]
             hops=self.hops, claim=self.claim, origin=self.origin, need=not self.localized,
-            claims=pending, resolved=tuple(self.resolved[-P.RESOLVED_KEPT:]),
-            designed=(float(self.designed[0]), float(self.designed[1])), round=self.round,
+            claims=pending, resolved=tuple(self.resolved[-P.RESOLVED_KEPT:]), closed=tuple(self.closed[-P.RESOLVED_KEPT:]),
+            designed=(float(self.designed[0]), float(self.designed[1])), round=self.round, born=self.born,
         )
 
     def _announce(self, tick: int, out: Output) -> None:
         if self.changed:
             self.changed, self.repeats, self.announce_at = False, 0, tick
         due = self.announce_at is not None and tick >= self.announce_at
-        if due or self.respond:
-            out.transmit.insert(0, ("*", self.announcement()))
+        # ask quickly a few times, then slowly for as long as it lacks them (a partition heals)
+        want = tuple(sorted(self.wanting)) if self.wanting and tick >= self.want_at else ()
+        if due or self.respond or want:
+            out.transmit.insert(0, ("*", msgspec.structs.replace(self.announcement(), want=want)))
         self.respond = False
+        if want:
+            for b in want:
+                self.wanting[b] += 1
+            fast = min(self.wanting.values()) < P.WANT_REPEATS
+            self.want_at = tick + (P.WANT_RETRY if fast else P.WANT_SLOW)
         if due:
             self.repeats += 1
             self.announce_at = tick + (1 << (self.repeats - 1)) if self.repeats <= P.ANNOUNCE_REPEATS else None
@@ -773,15 +849,21 @@ class Designer:
 
     def _next_wake(self, tick: int) -> int | None:
         times = [self.announce_at] if self.announce_at is not None else []
+        if self.wanting:
+            times.append(max(self.want_at, tick + 1))
         for task in self.tasks.values():
             if task.leader:
                 if task.status == "wait" and task.retry_at > tick and self._triplet(task) is not None:
                     times.append(task.retry_at)
-                elif task.status in ("agree", "claim", "place"):
+                elif task.status in ("agree", "claim"):
                     times.append(tick + 1)
+                elif task.status == "place":
+                    times += [t for t in (task.placement.wake(), task.started + P.CLAIM_RENEW) if t is not None]
+                    if task.delivered is not None:
+                        times.append(task.delivered + P.DELIVERY_TICKS + 1)
             elif task.status == "agree" and task.agreement is not None and not task.agreement.done:
                 times.append(tick + 1)
-            if not task.leader and task.status == "agree" and not (task.agreement is not None and task.agreement.done):
+            if not task.leader and task.status == "agree":
                 times.append(task.heard + P.PARTNER_TIMEOUT + 1)
         later = [t for t in times if t > tick]
         return min(later) if later else None

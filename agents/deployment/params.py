@@ -110,10 +110,10 @@ CLAIM_RENEW = 20
 RETRY_TICKS = 10
 """First back-off before a withdrawn or timed-out attempt is retried (doubles, up to 16x)."""
 
-MAX_ATTEMPTS = 8
+MAX_ATTEMPTS = 4
 """Failed attempts after which a task is dropped (recorded)."""
 
-REPAIR_DELAY = 30
+REPAIR_DELAY = 150
 """A task with no acceptable point retries with a smaller exclusion radius after this many ticks
 (so the growth front fills what it can first, as the library repairs only once stalled)."""
 
@@ -126,3 +126,16 @@ RESOLVED_KEPT = 8
 RELOCALIZE = 0.8
 """A placed beacon localizes itself again when a triplet it has come to know predicts less than
 this fraction of its current variance (its first neighbours are rarely its best)."""
+
+WANT_RETRY = 4
+"""A beacon that lacks a neighbour's announcement to design asks for it (``Announce.want``) this often ..."""
+
+WANT_REPEATS = 5
+"""... this many times per neighbour, then every ``WANT_SLOW`` ticks while it still lacks it (a
+partition may heal; a dead neighbour keeps it asking, so such a run lasts its duration)."""
+
+WANT_SLOW = 50
+
+DELIVERY_TICKS = 50
+"""A carried beacon reported dropped that has not announced itself after this many ticks is
+taken as lost (its drop refused): the claim is withdrawn and the task retried."""

@@ -21,6 +21,7 @@ tick ``idle``. Beacon spawns beyond the deployment budget are refused (``control
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -82,6 +83,8 @@ class Clock:
         self.budget = s.deployment.budget if s.deployment is not None else None
         self.added = 0
         self.quiet = scn.ends_when_quiet(s)
+        # a partition that ends later can still unblock agents: quiet counts only after the last
+        self.radio_settled = max((math.ceil(p.end / s.dt - 1e-9) for p in s.radio.partitions), default=0)
 
     # ------------------------------------------------------------------ wiring
 
@@ -245,7 +248,8 @@ class Clock:
             self.t.publish(keys.CONTROL, "end", Control(sim_ns=self.sim_ns, verb="end", process="world"))
             self.over = True
             return
-        if self.quiet and idle and not (spawns or leaving or self.outbox or self.wake) and tick + 1 < self.last:
+        if (self.quiet and idle and not (spawns or leaving or self.outbox or self.wake) and tick + 1 < self.last
+                and tick >= self.radio_settled):
             # Nothing can happen any more: no message in flight, no timer, every agent idle.
             # The next tick is the last (everyone is woken for it, as at any final tick).
             self.last = tick + 1
