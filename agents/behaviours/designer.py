@@ -38,7 +38,7 @@ def settings(s: scn.Scenario) -> Settings:
         polygon=poly_.validate_polygon(np.asarray(s.mission, dtype=float)),
         d_max=d.d_max, bearing_var=s.sensors.bearing_var, separation=scn.deployment_separation(d),
         self_range=scn.deployment_self_range(d), algorithm=d.algorithm, repair_shrink=d.repair_shrink,
-        repair_floor=d.repair_floor, per_side=d.per_side, placement=d.placement,
+        repair_floor=d.repair_floor, per_side=d.per_side, placement=d.placement, refine=d.refine, localize=d.localize,
     )
 
 

@@ -52,6 +52,7 @@ class Announce(msgspec.Struct, frozen=True, tag="announce"):
     want: tuple[str, ...] = ()  # beacons it needs to hear from (to design a task): they announce
     born: int = 0  # the tick it joined (anchors 0): beacons localize only from older ones
     closed: tuple[tuple[str, int], ...] = ()  # its recent attempts ended without a claim: (task, attempt)
+    relative: Cov | None = None  # refine: its covariance relative to the anchors' frame (refine module)
 
 
 class Offer(msgspec.Struct, frozen=True, tag="offer"):

@@ -111,6 +111,8 @@ class Settings:
     repair_floor: float = P.REPAIR_FLOOR
     per_side: int = P.GRID_POINTS
     placement: str = "direct"
+    refine: bool = False
+    localize: str = "triplet"  # "triplet": ToTal on the best triplet (thesis); "all": every older beacon in view
 
 
 @dataclass
@@ -125,6 +127,7 @@ class Known:
     bearings: dict[str, float] = field(default_factory=dict)
     heard: bool = False  # it announced itself (else only others spoke of it: it may never have joined)
     born: int = 0
+    relative: np.ndarray | None = None  # refine: covariance in the anchors' frame
 
     def where(self) -> np.ndarray | None:
         """Its believed position, else where it was meant to be."""
@@ -219,14 +222,20 @@ class Designer:
         self.changed = True  # announce at the next step
         self.announce_at: int | None = 0
         self.repeats = 0
+        self.asks = 0
         self.respond = False
         self.started = False
         self.born = 0
         self.heard_new = False
+        self.upstream_moved = False
+        self.relative: np.ndarray | None = None  # refine: covariance in the anchors' frame
+        self.anchor_ids = tuple(sorted(anchors)) if anchors else (me,)
+        self.anchor_means = {a: np.asarray(p, dtype=float) for a, p in (anchors or {me: tuple(self.designed)}).items()}
         self.placed_as: dict[str, str] = {}  # claim key -> the beacon placed for it
         self.auctions: dict[str, Any] = {}  # claim key -> its Auctioneer (carried placement)
         self.wanting: dict[str, int] = {}  # beacon -> times asked for (``Announce.want``)
         self.want_at = 0
+        self.needed: set[str] = set()  # beacons a task asked for in this step
         if anchor:
             for task in _anchor_tasks(me, anchors or {me: tuple(self.designed)}):
                 self._add_task(task)
@@ -283,6 +292,7 @@ class Designer:
                 for b, k in ((task.partner, p), (task.third, t)):
                     if k is None or k.position is None:
                         self.wanting.setdefault(b, 0)
+                        self.needed.add(b)
             return None
         pos = np.stack([self.position, p.position, t.position])
         cov = np.stack([self.covariance, p.covariance, t.covariance])
@@ -344,9 +354,12 @@ class Designer:
                 self._resolve(body.key, body.outcome, body.beacon, tick)
         for b in [b for b, k in self.known.items() if b in self.wanting and k.position is not None]:
             del self.wanting[b]
-        if not self.anchor and (not self.localized or self.heard_new):
+        if not self.anchor and (not self.localized or (self.heard_new and self.round == 0)):
             self._localize(out)
         self.heard_new = False
+        if self.s.refine and self.localized and (self.upstream_moved or self.round == 0):
+            self._refine(out)
+        self.upstream_moved = False
         for key in sorted(offers):
             if not (key in self.tasks and self.tasks[key].leader):
                 self._as_partner(key, offers[key], tick, out)
@@ -366,6 +379,9 @@ class Designer:
                 transmit, _ = auction.step(tick, inbox)
                 out.transmit.extend(transmit)
                 out.events.extend(auction.events)
+        # ask only for what a task still waits for (a finished task's wants lapse)
+        self.wanting = {b: n for b, n in self.wanting.items() if b in self.needed}
+        self.needed = set()
         self._vote(tick, out)
         self._announce(tick, out)
         out.wake = self._next_wake(tick)
@@ -389,6 +405,11 @@ class Designer:
             k.designed = np.asarray(a.designed, dtype=float)
         if a.bearings:
             k.bearings = {b: float(angle) for b, angle in a.bearings}
+        if a.relative is not None:
+            moved = k.relative is None or k.round != a.round
+            k.relative = np.asarray(a.relative, dtype=float).reshape(2, 2)
+            if moved and (a.born, src) < (self.born, self.me):
+                self.upstream_moved = True  # refine: an older neighbour has a new estimate
         if new or a.need or self.me in a.want:
             self.respond = True
         if a.claim:
@@ -436,6 +457,7 @@ class Designer:
         out.events.append(("localized", {
             "position": _vec(self.position), "covariance": _vec(self.covariance), "hops": self.hops,
             "triplet": triplet, "anchor": self.anchor, "round": 0,
+            "method": "prior" if self.anchor else self.s.localize,
         }))
         out.moved = True
         self.changed = True
@@ -466,11 +488,95 @@ class Designer:
         if not (np.all(np.isfinite(position)) and np.all(np.isfinite(cov))):
             self.failures += 1  # a singular fix: wait for more neighbours
             return
+        if self.s.localize == "all":
+            # every older beacon in view, each bearing once, from the ToTal fix (refine_step)
+            from agents.deployment.refine import refine_step
+
+            with np.errstate(all="ignore"):
+                r = refine_step(position, None, {b: (self.known[b].position, self.known[b].covariance) for b in ids},
+                                {b: self.bearings[b] for b in ids}, {}, self.s.bearing_var)
+            if r is not None and np.all(np.isfinite(r.position)) and np.all(np.isfinite(r.covariance)):
+                position, cov = r.position, r.covariance
+            else:
+                self.failures += 1  # keep the triplet's fix
         self.position = np.asarray(position, dtype=float).reshape(2)
         self.covariance = 0.5 * (cov + cov.T)
         self.triplet = tuple(ids[i] for i in t)
         self.hops = 1 + max(self.known[b].hops for b in self.triplet)
         self._event_localized(out, list(self.triplet))
+
+    def _refine(self, out: Output) -> None:
+        """Cooperative refinement (``agents.deployment.refine``): anchors solve their triangle
+        jointly once they hold each other's bearings; every other beacon re-solves its position
+        from all its older neighbours' estimates and the bearings both ways, whenever one of
+        those moves. The covariance it announces adds the anchors' frame (``frame_covariance``)."""
+        from agents.deployment import refine as rf
+
+        if self.anchor:
+            if self.round > 0:
+                return
+            ids = self.anchor_ids
+            bearings = {}
+            for i, a in enumerate(ids):
+                seen = self.bearings if a == self.me else self.known.get(a, Known()).bearings
+                for j, b in enumerate(ids):
+                    if i != j and b in seen:
+                        bearings[(i, j)] = seen[b]
+            if len(bearings) < len(ids) * (len(ids) - 1):
+                return  # not every anchor's bearings yet: its announcements will come
+            covs = [self.covariance if a == self.me else self.known[a].covariance for a in ids]
+            if any(c is None for c in covs):
+                return
+            try:
+                x, rel = rf.refine_anchors(np.stack([self.anchor_means[a] for a in ids]), np.stack(covs), bearings, self.s.bearing_var)
+            except np.linalg.LinAlgError:
+                self.failures += 1
+                return
+            i = ids.index(self.me)
+            self._refined(out, x[i], rel[i], x, np.stack(covs))
+            return
+        older = {b: (k.position, k.relative if k.relative is not None else k.covariance)
+                 for b, k in sorted(self.known.items())
+                 if k.position is not None and (k.born, b) < (self.born, self.me) and b in self.bearings
+                 and np.linalg.norm(k.position - self.position) <= self.s.self_range}
+        if not older:
+            return
+        bearings_in = {b: self.known[b].bearings[self.me] for b in older if self.me in self.known[b].bearings}
+        with np.errstate(all="ignore"):
+            r = rf.refine_step(self.position, None, older, {b: self.bearings[b] for b in older}, bearings_in, self.s.bearing_var)
+        if r is None or not (np.all(np.isfinite(r.position)) and np.all(np.isfinite(r.covariance))):
+            self.failures += 1  # skipped and counted: the fix it has stays
+            return
+        if self.round > 0 and float(np.linalg.norm(r.position - self.position)) <= P.REFINE_TOL:
+            return
+        anchors = [a for a in self.anchor_ids if a in self.known and self.known[a].position is not None]
+        if len(anchors) == len(self.anchor_ids):
+            means = np.stack([self.known[a].position for a in anchors])
+            covs = np.stack([self.known[a].covariance for a in anchors])
+        else:  # the anchors' frame as the scenario states it
+            means = np.stack([self.anchor_means[a] for a in self.anchor_ids])
+            covs = np.stack([self.covariance] * len(self.anchor_ids))
+        self._refined(out, r.position, r.covariance, means, covs)
+
+    def _refined(self, out: Output, position, relative, anchor_means, anchor_covs) -> None:
+        from agents.deployment.refine import frame_covariance
+
+        if self.anchor:
+            # the anchors' own prior spread is the frame: announce it as the world covariance
+            covariance = np.asarray(self.covariance)
+        else:
+            covariance = relative + frame_covariance(np.asarray(position)[None], anchor_means, anchor_covs)[0]
+        self.position = np.asarray(position, dtype=float).reshape(2)
+        self.relative = 0.5 * (relative + relative.T)
+        self.covariance = 0.5 * (covariance + covariance.T)
+        self.round += 1
+        out.events.append(("refined", {
+            "position": _vec(self.position), "covariance": _vec(self.covariance), "hops": self.hops,
+            "triplet": list(self.triplet), "anchor": self.anchor, "round": self.round,
+            "relative": _vec(self.relative),
+        }))
+        out.moved = True
+        self.changed = True
 
     # ------------------------------------------------------------------ partner side
 
@@ -757,8 +863,10 @@ class Designer:
         if not len(pts):
             return pts
         pos, cov = self._beacons()
+        # Beliefs are off by centimetres: a point barely within d_max of a believed position may
+        # be beyond it in truth. The local map counts a point covered with a margin to spare.
         with np.errstate(all="ignore"):
-            v = point_variance(pts, pos, cov, self.s.bearing_var, self.s.d_max)
+            v = point_variance(pts, pos, cov, self.s.bearing_var, self.s.d_max - P.HOLE_MARGIN)
         return pts[~np.isfinite(v)]
 
     def _localizable(self, point: np.ndarray) -> bool:
@@ -825,6 +933,8 @@ class Designer:
             hops=self.hops, claim=self.claim, origin=self.origin, need=not self.localized,
             claims=pending, resolved=tuple(self.resolved[-P.RESOLVED_KEPT:]), closed=tuple(self.closed[-P.RESOLVED_KEPT:]),
             designed=(float(self.designed[0]), float(self.designed[1])), round=self.round, born=self.born,
+            bearings=tuple(sorted(self.bearings.items())) if self.s.refine else (),
+            relative=None if self.relative is None else tuple(_vec(self.relative)),  # type: ignore[arg-type]
         )
 
     def _announce(self, tick: int, out: Output) -> None:
@@ -845,7 +955,13 @@ class Designer:
             self.repeats += 1
             self.announce_at = tick + (1 << (self.repeats - 1)) if self.repeats <= P.ANNOUNCE_REPEATS else None
             if not self.localized and self.announce_at is None:
-                self.announce_at = tick + (1 << (P.ANNOUNCE_REPEATS - 1))  # keep asking until it can localize
+                # keep asking until it can localize, a bounded number of times (then say so)
+                self.asks += 1
+                if self.asks <= P.NEED_REPEATS:
+                    self.announce_at = tick + (1 << (P.ANNOUNCE_REPEATS - 1))
+                else:
+                    out.events.append(("unlocalized", {"reason": f"no usable triplet among the beacons heard after {self.asks} requests",
+                                                       "known": sorted(b for b, k in self.known.items() if k.position is not None)}))
 
     def _next_wake(self, tick: int) -> int | None:
         times = [self.announce_at] if self.announce_at is not None else []

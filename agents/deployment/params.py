@@ -113,7 +113,7 @@ RETRY_TICKS = 10
 MAX_ATTEMPTS = 4
 """Failed attempts after which a task is dropped (recorded)."""
 
-REPAIR_DELAY = 150
+REPAIR_DELAY = 30
 """A task with no acceptable point retries with a smaller exclusion radius after this many ticks
 (so the growth front fills what it can first, as the library repairs only once stalled)."""
 
@@ -139,3 +139,15 @@ WANT_SLOW = 50
 DELIVERY_TICKS = 50
 """A carried beacon reported dropped that has not announced itself after this many ticks is
 taken as lost (its drop refused): the claim is withdrawn and the task retried."""
+
+REFINE_TOL = 1e-4
+"""refine: a beacon re-announces a refined estimate only if it moved by more than this, m."""
+
+NEED_REPEATS = 10
+"""A new beacon that cannot localize asks its neighbours to announce themselves this many more
+times (every 32 ticks), then gives up (recorded ``unlocalized``)."""
+
+HOLE_MARGIN = 0.015
+"""A designer's local map counts a sample point covered only within d_max minus this (m) of
+three believed beacons: the beliefs are off by about this much (beacon RMS error ~4 cm at the
+far hops), and a repair left undone for a point believed covered leaves a hole in truth."""

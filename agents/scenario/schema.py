@@ -275,7 +275,10 @@ class Deployment(_Schema):
     ``placement``: ``"direct"`` (the new beacon appears at the agreed point, Sec. 6.2) or
     ``"carried"`` (the ``deployers``, robots with a ``capacity`` of beacons, bid for the job and
     the winner drops it where it really is). A new beacon localizes itself from the beacons
-    within ``self_range`` (m; default 2 d_max) and becomes a designer. A task whose candidate
+    within ``self_range`` (m; default 2 d_max) — ToTal on the best triplet (``localize =
+    "triplet"``, the thesis's), or from every older beacon in view (``"all"``: a smaller error,
+    but a covariance that ignores the correlation of neighbours with common ancestors, hence
+    optimistic) — and becomes a designer. A task whose candidate
     set is empty while its neighbourhood has holes is retried with the exclusion radius shrunk
     by ``repair_shrink`` down to ``repair_floor`` x separation: no two beacons are ever closer
     than that. ``refine``: beacons re-estimate their positions jointly with their neighbours
@@ -292,6 +295,7 @@ class Deployment(_Schema):
     placement: Literal["direct", "carried"] = "direct"
     deployers: tuple[Deployer, ...] = ()
     refine: bool = False
+    localize: Literal["triplet", "all"] = "triplet"
     stop: Literal["covered", "duration"] = "covered"
     separation: Positive | None = None
     self_range: Positive | None = None

@@ -14,7 +14,7 @@ from launcher.commands.arguments import positive_float, positive_int
 
 BENCHES = {
     "localization": "agents.localization.bench",
-    "deployment": "agents.deployment.bench",
+    "deployment": "launcher.bench_deployment",
     "coverage": "agents.coverage.bench",
     "swarm": "launcher.bench_swarm",
 }

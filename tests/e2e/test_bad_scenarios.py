@@ -18,6 +18,8 @@ id = "r1"
 pose = [0.5, 0.5, 0.0]
 """
 
+DEPLOY = BASE.replace('[[robots]]\nid = "r1"\npose = [0.5, 0.5, 0.0]\n', '[[robots]]\nid = "r1"\npose = [0.5, 0.5, 0.0]\nlocalize = false\n') + "[deployment]\n"
+
 CASES = [
     ("unknown_key", BASE + "colour = 'red'\n", "colour", "unknown key"),
     ("bad_probability", BASE + "[radio.loss]\nmodel = 'bernoulli'\np = 1.5\n", "radio.loss.p", ""),
@@ -26,6 +28,14 @@ CASES = [
     ("outside_mission", BASE.replace("[0.5, 0.8]", "[1.5, 0.8]"), "beacons[2].position", "outside"),
     ("zero_dt", "dt = 0.0\n" + BASE, "dt", ""),
     ("not_toml", "name = \n", "invalid TOML", ""),
+    # [deployment]: refused before anything starts, naming the key
+    ("deploy_negative_budget", DEPLOY + "budget = -1\n", "deployment.budget", ">= 0"),
+    ("deploy_zero_d_max", DEPLOY + "d_max = 0.0\n", "deployment.d_max", "> 0"),
+    ("deploy_unknown_deployer", DEPLOY + 'placement = "carried"\ndeployers = [{id = "r9"}]\n', "deployment.deployers[0].id", "unknown robot id 'r9'"),
+    ("deploy_anchor_outside", DEPLOY.replace("[0.5, 0.8]", "[0.5, 1.8]"), "beacons[2].position", "outside"),
+    ("deploy_two_anchors", DEPLOY.replace('[[beacons]]\nid = "b3"\nposition = [0.5, 0.8]\n', ""), "beacons", "at least 3"),
+    ("deploy_bad_algorithm", DEPLOY + "algorithm = 3\n", "deployment.algorithm", ""),
+    ("deploy_carried_without_deployers", DEPLOY + 'placement = "carried"\n', "deployment.deployers", "at least one deployer"),
 ]
 
 
