@@ -204,3 +204,46 @@ def test_same_scenario_and_seed_give_the_same_recording(tmp_path):
         (tmp_path / str(n)).mkdir()
         paths.append(run(tmp_path / str(n), RADIOS["bursts"], seed=3))
     assert digest(paths[0]) == digest(paths[1])
+
+
+CORRIDOR = """
+name = "corridor"
+seed = 3
+dt = 0.1
+duration = 120.0
+mission = [[0.0, 0.0], [1.2, 0.0], [1.2, 0.3], [0.0, 0.3]]
+[[beacons]]
+id = "a"
+position = [0.05, 0.04174682452694517]
+variance = 0.01
+[[beacons]]
+id = "b"
+position = [0.3, 0.04174682452694517]
+variance = 0.01
+[[beacons]]
+id = "c"
+position = [0.175, 0.2582531754730548]
+variance = 0.01
+[radio.loss]
+model = "bernoulli"
+p = 0.2
+[deployment]
+per_side = 60
+refine = {refine}
+"""
+
+
+def test_refinement_halves_the_hop_by_hop_error_on_a_corridor(tmp_path):
+    """Over the radio, with the beacons' own noisy bearings: the believed-vs-true RMS error of
+    the beacons with and without cooperative refinement (agents.deployment.refine)."""
+    results = {}
+    for refine in ("false", "true"):
+        folder = tmp_path / refine
+        folder.mkdir()
+        path = folder / "corridor.toml"
+        path.write_text(CORRIDOR.format(refine=refine))
+        results[refine] = section(Path(execute_inproc(sc.load(path), folder / "c.mcap").path))
+    plain, refined = results["false"], results["true"]
+    assert refined["verified"]["mismatches"] == [] and plain["verified"]["mismatches"] == []
+    assert refined["beacon_rms_error"] <= 0.5 * plain["beacon_rms_error"], (plain["beacon_rms_error"], refined["beacon_rms_error"])
+    assert refined["covered"] >= plain["covered"]
