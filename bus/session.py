@@ -13,6 +13,7 @@ import queue
 import signal
 import socket
 import threading
+import time
 from collections.abc import Callable, Iterator
 
 import msgspec
@@ -111,6 +112,24 @@ def client(connect: str) -> Iterator[zenoh.Session]:
         session.close()
 
 
+#: Wall seconds a new publisher waits to learn of a matching subscriber before its first put.
+MATCHING_S = 5.0
+
+
+def _await_matching(publisher: zenoh.Publisher) -> None:
+    """Wait until ``publisher`` knows a matching subscriber (every key has one: the recorder's).
+
+    A client's publisher filters on the writer side: until the router has answered its interest
+    with the matching subscribers, a put is dropped. The first put right after the declaration
+    raced that answer and was lost (seen once in ~50 deployment runs: a unicast that no one,
+    not even the recorder, got — its receiver then waited for it until declared stalled).
+    The wall clock only bounds the wait; nothing computed depends on it.
+    """
+    deadline = time.monotonic() + MATCHING_S
+    while not publisher.matching_status.matching and time.monotonic() < deadline:
+        time.sleep(0.0005)
+
+
 class Bus:
     """One process's view of a run over Zenoh (a :class:`bus.transport.Transport`): counted,
     lossless publishers and queue-feeding subscribers.
@@ -148,6 +167,7 @@ class Bus:
                 reliability=zenoh.Reliability.RELIABLE,
             )
             self._publishers[full] = publisher
+            _await_matching(publisher)
         publisher.put(codec.encode(message))
         self._counts[full] = self._counts.get(full, 0) + 1
 

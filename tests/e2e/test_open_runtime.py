@@ -19,11 +19,11 @@ _inproc_tests = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_inproc_tests)
 
 
-def run_both(swarm, scenario: Path, folder: Path) -> tuple[str, str, Path]:
+def run_both(swarm, scenario: Path, folder: Path, *options: str) -> tuple[str, str, Path]:
     """Digests of ``swarm run`` (one process per agent) and ``swarm run --inproc``."""
     multi, single = folder / "multi.mcap", folder / "single.mcap"
     for out, extra in ((multi, ()), (single, ("--inproc",))):
-        result = swarm.run("run", str(scenario), "--out", str(out), *extra, cwd=folder)
+        result = swarm.run("run", str(scenario), "--out", str(out), *extra, *options, cwd=folder)
         assert result.returncode == 0, result.stderr
     return digest(multi), digest(single), multi
 
@@ -58,5 +58,9 @@ def test_a_dropped_beacon_is_a_new_process_and_the_run_repeats(swarm, tmp_path):
 def test_every_shipped_scenario_has_one_digest_in_one_process_and_in_many(swarm, tmp_path, name):
     scenario = Path(scenarios.__file__).parent / f"{name}.toml"
     shutil.copy(scenario, tmp_path / scenario.name)
-    multi, single, _ = run_both(swarm, tmp_path / scenario.name, tmp_path)
+    # The deployment scenarios grow for minutes: their first 8 s hold every kind of exchange
+    # (designs, agreements, claims, placements, bids); deploy.toml runs whole in
+    # test_deployment_over_bus.py.
+    options = ("--duration", "8") if name.startswith("deploy") else ()
+    multi, single, _ = run_both(swarm, tmp_path / scenario.name, tmp_path, *options)
     assert multi == single
