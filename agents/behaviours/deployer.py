@@ -31,7 +31,7 @@ from agents.behaviours.path_follower import RobotBehaviour
 from agents.deployment import auction
 from agents.deployment.messages import Announce
 from bus import lockstep
-from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
+from bus.messages import PositionReply, PositionRequest, Radio, Sense
 
 Positive = scn.Positive
 
@@ -139,16 +139,7 @@ class DeployerBehaviour(RobotBehaviour):
             else:
                 # Unconfirmed: drive there already, but wait at the target for the confirmation.
                 actuation = self._drive(tick, pose, target.position)
-        state = State(
-            sim_ns=sim_ns,
-            tick=tick,
-            id=self.robot.id,
-            kind="robot",
-            pose=[float(c) for c in pose],
-            covariance=np.asarray(self.ekf.P, dtype=float).reshape(3, 3).tolist(),
-            updated=updated,
-            known_beacons=len(self.known),
-        )
+        state = self.state(sim_ns, tick, pose, updated)
         # Idle (a run that ends when quiet may end): no job to drive to, nothing to say.
         idle = target is None and not transmit and not spawn
         return lockstep.StepResult(actuation=actuation, transmit=transmit, state=state, spawn=spawn, events=events, idle=idle)

@@ -122,7 +122,12 @@ class RobotBehaviour:
         while self.drops and self.drops[0] <= tick:
             self.drops.pop(0)
             spawn.append(lockstep.SpawnRequest(kind="beacon", spec={"variance": self.params.drop_variance}, here=True))
-        state = State(
+        state = self.state(sim_ns, tick, pose, updated)
+        return lockstep.StepResult(actuation=(float(w_right), float(w_left)), transmit=transmit, state=state, spawn=spawn)
+
+    def state(self, sim_ns: int, tick: int, pose: np.ndarray, updated: bool) -> State:
+        """The robot's ``state/<id>``: its estimated pose ``(3,)``, the filter's covariance, whether it fused a fix."""
+        return State(
             sim_ns=sim_ns,
             tick=tick,
             id=self.robot.id,
@@ -132,7 +137,6 @@ class RobotBehaviour:
             updated=updated,
             known_beacons=len(self.known),
         )
-        return lockstep.StepResult(actuation=(float(w_right), float(w_left)), transmit=transmit, state=state, spawn=spawn)
 
 
 behaviours.register(behaviours.BehaviourSpec(

@@ -5,9 +5,11 @@ re-verification passes; every number is checked against a value computed here; t
 one candidate, one decided value or one join is caught.
 """
 
+import importlib.util
 import json
 import math
 import typing
+from pathlib import Path
 
 import msgspec
 import numpy as np
@@ -23,6 +25,12 @@ from recordings.deployment import section
 from recordings.digest import digest
 from recordings.inspect import format_summary, summarize
 from recordings.writer import RecordingWriter
+
+# the synthetic-message encoder of the inspect tests, this folder's sibling module
+_spec = importlib.util.spec_from_file_location("_inspect_tests", Path(__file__).with_name("test_inspect.py"))
+_inspect_tests = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_inspect_tests)
+make = _inspect_tests.make
 
 RUN = "deploy-s1"
 S = 100_000_000  # one tick of 0.1 s in ns
@@ -40,16 +48,6 @@ ANCHORS = {
 }
 CARRY_OFFSETS = {"b1.1": (0.003, 0.004), "b2.1": (0.0, -0.002)}  # where the robot really dropped them
 BELIEF_OFFSETS = {"b1.1": (0.001, 0.002), "b2.1": (-0.003, 0.0)}  # final belief - true position
-
-
-def make(struct: type, **given) -> bytes:
-    """Encode ``struct`` with ``given`` fields and empty values for any other required field."""
-    empty = {dict: {}, list: [], tuple: (), bool: False, int: 0, float: 0.0, str: ""}
-    for field in msgspec.structs.fields(struct):
-        if field.required and field.name not in given:
-            origin = typing.get_origin(field.type) or field.type
-            given[field.name] = empty[origin]
-    return codec.encode(struct(**given))
 
 
 def scenario_toml(placement: str = "direct", deployment: bool = True, explicit_behaviour: bool = False) -> bytes:
