@@ -44,9 +44,19 @@ is retried with the exclusion radius shrunk by ``repair_shrink`` (down to ``repa
 keeping the point only if it reaches a hole — the library's repair (``growth``), made local.
 
 **A new beacon** knows where it was meant to be (``designed``) and localizes itself with ToTal
-from the best triplet (smallest predicted variance at that point) of the beacons it has heard
-and measured within ``self_range``, carrying the first-order covariance with its neighbours'
-covariances included (``localization.total_covariance``); hops = 1 + the triplet's largest.
+from the best triplet (smallest predicted variance at that point) of the OLDER beacons it has
+heard and measured within ``self_range``, carrying the first-order covariance with its
+neighbours' covariances included (``localization.total_covariance``); hops = 1 + the triplet's
+largest. It localizes again when a clearly better triplet of older beacons appears
+(``params.RELOCALIZE``). ``localize = "all"`` then re-solves from every older beacon in view
+(``refine.refine_step``); ``refine`` runs the cooperative refinement (:meth:`Designer._refine`).
+Only older beacons: no two beacons ever localize from each other.
+
+**Carried placement** auctions the job (:mod:`agents.deployment.auction`); the placement counts
+once the new beacon announces itself (a drop outside the mission is refused by the world: the
+claim is then withdrawn). The claim protects the agreed point; the beacon stands where the
+robot really dropped it, so in truth two carried beacons can be closer than the radius by the
+robots' localization errors.
 
 Everything the beacon decided is an event ``(kind, data)`` with the inputs it decided from, so
 a recording verifies offline (``recordings.deployment``): ``localized``, ``refined``,
@@ -64,6 +74,7 @@ import numpy as np
 
 from agents import polygon as poly_
 from agents.deployment import consensus as cons
+from agents.deployment import refine as rf
 from agents.deployment.auction import Auctioneer
 from agents.deployment import params as P
 from agents.deployment.design import design_candidate
@@ -236,6 +247,7 @@ class Designer:
         self.wanting: dict[str, int] = {}  # beacon -> times asked for (``Announce.want``)
         self.want_at = 0
         self.needed: set[str] = set()  # beacons a task asked for in this step
+        self._sample: np.ndarray | None = None
         if anchor:
             for task in _anchor_tasks(me, anchors or {me: tuple(self.designed)}):
                 self._add_task(task)
@@ -490,10 +502,8 @@ class Designer:
             return
         if self.s.localize == "all":
             # every older beacon in view, each bearing once, from the ToTal fix (refine_step)
-            from agents.deployment.refine import refine_step
-
             with np.errstate(all="ignore"):
-                r = refine_step(position, None, {b: (self.known[b].position, self.known[b].covariance) for b in ids},
+                r = rf.refine_step(position, None, {b: (self.known[b].position, self.known[b].covariance) for b in ids},
                                 {b: self.bearings[b] for b in ids}, {}, self.s.bearing_var)
             if r is not None and np.all(np.isfinite(r.position)) and np.all(np.isfinite(r.covariance)):
                 position, cov = r.position, r.covariance
@@ -510,8 +520,6 @@ class Designer:
         jointly once they hold each other's bearings; every other beacon re-solves its position
         from all its older neighbours' estimates and the bearings both ways, whenever one of
         those moves. The covariance it announces adds the anchors' frame (``frame_covariance``)."""
-        from agents.deployment import refine as rf
-
         if self.anchor:
             if self.round > 0:
                 return
@@ -559,13 +567,11 @@ class Designer:
         self._refined(out, r.position, r.covariance, means, covs)
 
     def _refined(self, out: Output, position, relative, anchor_means, anchor_covs) -> None:
-        from agents.deployment.refine import frame_covariance
-
         if self.anchor:
             # the anchors' own prior spread is the frame: announce it as the world covariance
             covariance = np.asarray(self.covariance)
         else:
-            covariance = relative + frame_covariance(np.asarray(position)[None], anchor_means, anchor_covs)[0]
+            covariance = relative + rf.frame_covariance(np.asarray(position)[None], anchor_means, anchor_covs)[0]
         self.position = np.asarray(position, dtype=float).reshape(2)
         self.relative = 0.5 * (relative + relative.T)
         self.covariance = 0.5 * (covariance + covariance.T)
@@ -841,7 +847,8 @@ class Designer:
     # ------------------------------------------------------------------ local map
 
     def _points(self) -> np.ndarray:
-        if not hasattr(self, "_sample"):
+        """The mission's sample points (the metric's), computed once."""
+        if self._sample is None:
             self._sample = poly_.sample(self.s.polygon, self.s.per_side)
         return self._sample
 
