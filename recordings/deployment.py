@@ -136,6 +136,7 @@ class Accumulator:
         self.designs: list[tuple[str, dict[str, Any]]] = []
         self.decided: list[tuple[str, dict[str, Any]]] = []
         self.placed: list[tuple[str, dict[str, Any]]] = []
+        self.claim_radius: dict[str, float | None] = {}  # claim key -> its exclusion radius, m
         self.counts: Counter[str] = Counter()
         self.offers: set[tuple[str, int]] = set()
         self.delivered: dict[str, bytearray] = {}  # src -> bitmap of delivered seqs
@@ -192,6 +193,8 @@ class Accumulator:
             self.decided.append((event.agent, data))
         elif kind == "placed":
             self.placed.append((event.agent, data))
+        elif kind == "claim" and isinstance(data.get("key"), str):
+            self.claim_radius[data["key"]] = _num(data.get("separation"))
 
     def _was_delivered(self, src: str, seq: int) -> bool:
         bits = self.delivered.get(src)
@@ -208,6 +211,7 @@ class Accumulator:
         designs, designs_bad, candidates = self._verify_designs(mismatches)
         decisions_bad, agreements, disagreements, values = self._verify_decisions(candidates, mismatches)
         placements_bad, placement_errors = self._verify_placements(values, mismatches)
+        crowded = self._verify_separations(mismatches)
         rounds = [int(d["rounds"]) for _a, d in self.decided if isinstance(d.get("rounds"), (int, float))]
         hops = [int(d["hops"]) for _o, d in self.beliefs.values() if isinstance(d.get("hops"), (int, float))]
         return {
@@ -236,6 +240,7 @@ class Accumulator:
                 "decisions_mismatched": decisions_bad,
                 "placements": len(self.placed),
                 "placements_mismatched": placements_bad,
+                "separations_violated": crowded,
                 "mismatches": mismatches[:MAX_MISMATCHES],
             },
         }
@@ -366,6 +371,26 @@ class Accumulator:
                 mismatches.append(f"agreement {task}#{attempt}: {a} decided {value}, {b} decided {values[(b, task, attempt)]}")
         return bad, agreements, disagreements, values
 
+    def _verify_separations(self, mismatches: list[str]) -> int:
+        """Pairs of agreed points (placed claims; anchors) closer than the smaller radius their
+        claims kept — what the claim protocol guarantees (truth differs by carried drop errors)."""
+        points = [(f"anchor {a}", np.asarray(p, dtype=float), math.inf) for a, p in sorted(self.anchors.items())]
+        for _agent, data in self.placed:
+            radius = self.claim_radius.get(data.get("key"))
+            position = data.get("position")
+            if radius is not None and isinstance(position, list) and len(position) == 2:
+                points.append((str(data.get("key")), np.asarray(position, dtype=float), radius))
+        bad = 0
+        for i in range(len(points)):
+            for j in range(i):
+                (ki, pi, ri), (kj, pj, rj) = points[i], points[j]
+                need = min(ri, rj)
+                gap = float(np.linalg.norm(pi - pj))
+                if need < math.inf and gap < need * (1 - 1e-9):
+                    bad += 1
+                    mismatches.append(f"placed {ki} is {gap:.4f} m from {kj}, inside the radius {need:.4f} m its claim kept")
+        return bad
+
     def _verify_placements(self, values, mismatches: list[str]):
         """Check every placement; returns (mismatched, placement errors (m) of the joined ones)."""
         mode = self.deployment.placement
@@ -450,7 +475,7 @@ def format_lines(s: dict[str, Any]) -> list[str]:
     v, pe = s["verified"], s["placement_error"]
     checked = [(v["designs"], v["designs_mismatched"]), (v["decisions"], v["decisions_mismatched"]),
                (v["placements"], v["placements_mismatched"])]
-    ok = all(bad == 0 for _n, bad in checked) and s["disagreements"] == 0
+    ok = all(bad == 0 for _n, bad in checked) and s["disagreements"] == 0 and v["separations_violated"] == 0
     lines = [
         f"deployment     {s['beacons']} beacons ({s['anchors']} anchors, {s['placed']} placed), max hops {_f(s['max_hops'], 'd')}, "
         f"min distance {_f(s['min_distance'], '.3f')} m",
@@ -463,7 +488,8 @@ def format_lines(s: dict[str, Any]) -> list[str]:
         f"max {_f(pe['max'], '.4f')} rms {_f(pe['rms'], '.4f')} m",
         f"  verified     designs {v['designs'] - v['designs_mismatched']}/{v['designs']}, decisions "
         f"{v['decisions'] - v['decisions_mismatched']}/{v['decisions']}, placements "
-        f"{v['placements'] - v['placements_mismatched']}/{v['placements']}" + ("" if ok else "  MISMATCH"),
+        f"{v['placements'] - v['placements_mismatched']}/{v['placements']}, separations violated "
+        f"{v['separations_violated']}" + ("" if ok else "  MISMATCH"),
     ]
     lines += [f"    ! {m}" for m in v["mismatches"]]
     return lines

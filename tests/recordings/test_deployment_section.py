@@ -137,8 +137,9 @@ class Run:
         a, b, c = task.split("|")
         key = f"{task}#{attempt}"
         point = self.agreed[key]
+        radius = 10.0 if self.tamper == "radius" and beacon == "b2.1" else SEPARATION
         self.event(tick, a, "claim", {"key": key, "task": task, "attempt": attempt, "position": list(point),
-                                      "separation": SEPARATION, "voters": [b, c]})
+                                      "separation": radius, "voters": [b, c]})
         robot = "r1" if self.placement == "carried" else ""
         self.event(tick + 2, a, "placed", {"key": key, "task": task, "attempt": attempt, "position": list(point),
                                            "beacon": beacon, "designers": [a, b], "placement": self.placement,
@@ -262,7 +263,7 @@ def test_every_number_of_a_direct_deployment(tmp_path, explicit_behaviour):
     nearest = min(math.dist(p, q) for i, p in enumerate(points) for q in points[i + 1:])
     assert s["min_distance"] == pytest.approx(nearest, rel=1e-12)
     assert s["verified"] == {"designs": run.n_designs, "designs_mismatched": 0, "decisions": run.n_decided,
-                             "decisions_mismatched": 0, "placements": 2, "placements_mismatched": 0,
+                             "decisions_mismatched": 0, "placements": 2, "placements_mismatched": 0, "separations_violated": 0,
                              "mismatches": []}
     assert run.n_designs == 7 and run.n_decided == 6
 
@@ -306,6 +307,16 @@ def test_join_off_the_placed_point_is_caught(tmp_path):
     assert (v["designs_mismatched"], v["decisions_mismatched"], v["placements_mismatched"]) == (0, 0, 1)
     assert any(m.startswith("placed b1 b1|b2|b3#0 -> b1.1") and "direct placement" in m for m in v["mismatches"])
     assert 0 < s["placement_error"]["max"] < 1e-15
+
+
+def test_a_placement_inside_its_claims_radius_is_caught(tmp_path):
+    """A claim that kept 10 m around its point, placed 0.2-0.4 m from the three anchors."""
+    path, _run = recording(tmp_path, tamper="radius")
+    v = section(path)["verified"]
+    assert v["separations_violated"] == 3
+    assert sum("inside the radius 10.0000 m" in m for m in v["mismatches"]) == 3
+    clean, _ = recording(tmp_path, name="clean.mcap")
+    assert section(clean)["verified"]["separations_violated"] == 0
 
 
 def test_summarize_carries_the_section(tmp_path):

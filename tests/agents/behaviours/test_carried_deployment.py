@@ -65,7 +65,9 @@ def test_robots_never_drop_more_than_they_carry(recording, messages):
 
 def test_the_recording_verifies_and_reports_the_placement_error(recording):
     d = section(recording)
+    # the claims kept their agreed points apart (the drops' truth may not: placement error)
     assert d["verified"]["mismatches"] == [] and d["disagreements"] == 0
+    assert d["verified"]["separations_violated"] == 0
     assert d["placed"] >= 10
     pe = d["placement_error"]
     assert 0 < pe["mean"] <= pe["max"] < 0.1  # centimetres: the robots' localization error

@@ -121,6 +121,7 @@ def test_the_network_covers_the_mission_and_keeps_its_separations(recording):
         if need < math.inf:  # (two anchors: the scenario's own geometry)
             assert gap >= need * (1 - 1e-9) and gap >= floor, (name, i, j, gap, need)
     assert d["min_distance"] >= floor
+    assert d["verified"]["separations_violated"] == 0  # the same, from the agreed points alone
 
 
 def test_placed_beacons_are_new_agents_of_their_leader_at_the_agreed_point(recording):
