@@ -31,6 +31,15 @@ def _quality(d: dict[str, Any]) -> dict[str, Any]:
     return {k: d[k] for k in keys}
 
 
+def library_config(s) -> Config:
+    """The library's growth (``agents.deployment.growth``) for a ``[deployment]`` scenario ``s``:
+    its anchors, their variance, d_max, threshold, sampling, budget and Bernoulli loss."""
+    d = s.deployment
+    return Config(anchors=tuple(b.position for b in s.beacons), beacon_var=s.beacons[0].variance, d_max=d.d_max,
+                  threshold=d.threshold, per_side=d.per_side, budget=len(s.beacons) + d.budget,
+                  loss=s.radio.loss.p if hasattr(s.radio.loss, "p") else 0.0)
+
+
 def growth(quick: bool = False) -> dict[str, Any]:
     """The distributed growth over the bus and in one process, and the library's, side by side."""
     from launcher import runner
@@ -54,9 +63,7 @@ def growth(quick: bool = False) -> dict[str, Any]:
             }
     if "processes" in out:
         out["same_digest"] = out["processes"]["digest"] == out["inproc"]["digest"]
-    cfg = Config(anchors=tuple(b.position for b in s.beacons), beacon_var=s.beacons[0].variance, d_max=d.d_max,
-                 threshold=d.threshold, per_side=d.per_side, budget=len(s.beacons) + d.budget,
-                 loss=s.radio.loss.p if hasattr(s.radio.loss, "p") else 0.0)
+    cfg = library_config(s)
     t0 = time.perf_counter()
     g = grow(f"algorithm{d.algorithm}", cfg, s.seed)
     wall = time.perf_counter() - t0

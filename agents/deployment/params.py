@@ -24,7 +24,17 @@ GOOD_VARIANCE = 0.1
 VARIANCE_CAP = thesis.MAP_SATURATION
 """Variances are saturated here for metrics and display (uncovered points count as the cap)."""
 
-SELF_RANGE = 2.0 * D_MAX
+def self_range(d_max: float) -> float:
+    """A beacon's bearing range for a given d_MAX, m (see ``SELF_RANGE``)."""
+    return 2.0 * d_max
+
+
+def separation(d_max: float) -> float:
+    """The exclusion radius for a given d_MAX, m (see ``SEPARATION``)."""
+    return d_max / math.sqrt(3.0)
+
+
+SELF_RANGE = self_range(D_MAX)
 """How far a static beacon's bearing sensor sees other beacons when it localizes itself.
 
 A new vertex of the triangle grid is sqrt(3) d_MAX from the third beacon of its designing
@@ -32,7 +42,7 @@ triplet (Fig. 29): with d_MAX alone no new beacon could triangulate, so beacons 
 integrate) get a longer range; robots keep d_MAX.
 """
 
-SEPARATION = D_MAX / math.sqrt(3.0)
+SEPARATION = separation(D_MAX)
 """Omega-bar excludes points closer than this to an existing beacon ("taken locations").
 
 d_MAX / sqrt(3) is the circumradius of a grid triangle: a beacon nearer than that to another lies

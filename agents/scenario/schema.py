@@ -306,12 +306,12 @@ class Deployment(_Schema):
 
 def deployment_separation(d: Deployment) -> float:
     """The exclusion radius of designs, m (default d_max / sqrt(3), ``params.SEPARATION``)."""
-    return d.separation if d.separation is not None else d.d_max / math.sqrt(3.0)
+    return d.separation if d.separation is not None else deploy.separation(d.d_max)
 
 
 def deployment_self_range(d: Deployment) -> float:
     """How far a beacon's bearing sensor sees other beacons, m (default 2 d_max)."""
-    return d.self_range if d.self_range is not None else 2.0 * d.d_max
+    return d.self_range if d.self_range is not None else deploy.self_range(d.d_max)
 
 
 class Scenario(_Schema):

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.deployment.growth import Config, grow
+from agents.deployment.growth import grow
+from launcher.bench_deployment import library_config
 from launcher.scenarios import example
 from recordings import inspect, reader
 
@@ -70,8 +71,7 @@ def test_quality_against_the_library_sequential_growth(summary):
     issue 9 says why)."""
     s = example("deploy")
     d = s.deployment
-    cfg = Config(anchors=tuple(b.position for b in s.beacons), beacon_var=s.beacons[0].variance, d_max=d.d_max,
-                 per_side=d.per_side, loss=s.radio.loss.p)
+    cfg = library_config(s)
     g = grow("algorithm5", cfg, s.seed)
     library = g.metrics(cfg, cfg.validated())
     ours = summary["deployment"]
