@@ -45,8 +45,9 @@ class BehaviourSpec:
     ``factory(agent, scenario)`` builds the per-agent :class:`bus.lockstep.Behaviour`; ``agent``
     is the agent's scenario Struct (``Beacon`` / ``Robot``) whose ``behaviour`` field holds the
     validated ``params``. ``sensors`` lists the sensor models the world computes for it each
-    tick it is woken; an agent with sensors is woken by its reading, one without by the radio
-    (and its timers). ``every_tick``: woken at every tick (a robot that drives) or only when it
+    tick it is woken (``select_sensors(agent, scenario)``, if given, picks the subset one agent
+    needs); an agent with sensors is woken by its reading, one without by the radio (and its
+    timers). ``every_tick``: woken at every tick (a robot that drives) or only when it
     has something to do (a beacon). ``body``: the default body model for robots (a beacon is
     always static).
     """
@@ -59,7 +60,19 @@ class BehaviourSpec:
     sensors: tuple[str, ...] = ()
     every_tick: bool = False
     body: str = "unicycle"
+    select_sensors: Callable[[Any, Any], tuple[str, ...]] | None = None
     doc: str = field(default="", compare=False)
+
+    def sensors_of(self, agent: Any, scenario: Any) -> tuple[str, ...]:
+        """The sensors the world reads for ``agent`` (a subset of ``sensors`` chosen by
+        ``select_sensors(agent, scenario)`` when the behaviour's needs depend on the scenario)."""
+        if self.select_sensors is None:
+            return self.sensors
+        chosen = tuple(self.select_sensors(agent, scenario))
+        unknown = [name for name in chosen if name not in self.sensors]
+        if unknown:
+            raise ValueError(f"behaviour {self.name!r} selected sensors it does not declare: {unknown}")
+        return chosen
 
 
 _REGISTRY: dict[str, BehaviourSpec] = {}

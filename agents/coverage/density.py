@@ -57,3 +57,31 @@ def drifting_density(speed: Sequence[float] = (0.0, -0.0005)) -> Callable[[np.nd
         return gaussian_mixture(points, moved)
 
     return density
+
+
+def bumps_density(
+    points: np.ndarray,
+    t: float,
+    centres: np.ndarray,
+    spreads: np.ndarray,
+    weights: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    velocities: np.ndarray,
+) -> np.ndarray:
+    """R(x, t) = sum_k w_k N(x; c_k + v_k t, s_k^2 I) / sum_k w_k over the bumps with
+    start_k <= t < end_k (Eq. 55 with weights; a bump gone leaves the others' scale unchanged).
+
+    ``points`` (M, 2); ``centres``, ``velocities`` (K, 2); ``spreads`` (standard deviations, m),
+    ``weights``, ``starts``, ``ends`` (K,) (``inf`` for ever). -> (M,).
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    weights = np.asarray(weights, dtype=float)
+    total = np.zeros(len(points))
+    for c, s, w, a, b, v in zip(centres, spreads, weights, starts, ends, velocities):
+        if not a <= t < b:
+            continue
+        variance = float(s) ** 2
+        d2 = np.sum((points - (np.asarray(c, dtype=float) + np.asarray(v, dtype=float) * t)) ** 2, axis=1)
+        total += w * np.exp(-0.5 * d2 / variance) / (2.0 * np.pi * variance)
+    return total / float(np.sum(weights))

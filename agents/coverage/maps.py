@@ -53,7 +53,8 @@ def _check_same_shape(a: CoverageMap, b: CoverageMap) -> None:
 
 def record_samples(m: CoverageMap, cells: np.ndarray, values: np.ndarray, t: int, robot: int) -> CoverageMap:
     """Write sensed R at grid ``cells`` (K,) as robot ``robot`` at time ``t`` (a merge with a map
-    holding only those samples, so it obeys the same laws)."""
+    holding only those samples that are news — unknown cells or changed values — so it obeys the
+    same laws)."""
     cells = np.asarray(cells, dtype=np.int64).reshape(-1)
     values = np.asarray(values, dtype=float).reshape(-1)
     if cells.shape != values.shape:
@@ -62,6 +63,10 @@ def record_samples(m: CoverageMap, cells: np.ndarray, values: np.ndarray, t: int
         raise ValueError(f"t and robot must be >= 0, got t={t}, robot={robot}")
     if len(cells) and (cells.min() < 0 or cells.max() >= len(m.value)):
         raise ValueError(f"cells must index the map's {len(m.value)} grid cells")
+    # A cell re-sensed with the value the map holds keeps its entry: the map changes only with
+    # news, so deltas carry news only and robots that stop learning end with identical maps.
+    news = ~(m.known[cells] & (m.value[cells] == values))
+    cells, values = cells[news], values[news]
     sample = empty_map(len(m.value), len(m.visited))
     sample.value[cells], sample.stamp[cells], sample.writer[cells] = values, t, robot
     return merge(m, sample)

@@ -16,6 +16,9 @@ THESIS_PEAKS: tuple[tuple[tuple[float, float], float], ...] = (
     ((0.8, 0.2), 0.03),
 )
 GLOBAL_MAXIMUM = (0.8, 0.8)
+#: Seconds of one thesis iteration on the runtime: one tick of the default dt (0.1 s), so the
+#: thesis's 0.02 m per iteration is 0.2 m/s and its 600-iteration visit memory is 60 s.
+ITERATION_S = 0.1
 
 
 @dataclass(frozen=True)

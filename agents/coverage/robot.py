@@ -39,9 +39,12 @@ class PositionMessage(NamedTuple):
 
 
 class MapMessage(NamedTuple):
+    """Robot ``robot``'s map at ``t``, for the robots ``to`` whose positions it heard (an encounter)."""
+
     robot: int
     t: int
     map: CoverageMap
+    to: tuple[int, ...] = ()
 
 
 class Received(NamedTuple):
@@ -78,6 +81,7 @@ class CoverageContext(NamedTuple):
     params: CoverageParams
     strategy: str = "F3"
     routes: Routes | None = None  # geodesic fields for a non-convex Omega (``routes.route_fields``)
+    static_miss: np.ndarray | None = None  # (C,) 1 - C_static per grid cell (§5.5): cover the residual
 
 
 def sensing_margin(grid: Grid) -> float:
@@ -140,11 +144,10 @@ def step(state: CoverageState, received: Received, context: CoverageContext) -> 
             k = t  # a cell it had not visited: interest starts growing again
         m = record_visit(m, cell, t)
 
-    neighbours = np.array(
-        [msg.position for msg in sorted(received.positions, key=lambda msg: msg.robot) if msg.robot != state.robot],
-        dtype=float,
-    ).reshape(-1, 2)
-    model = lambda x: context.grid.interpolate(m.value, x)  # noqa: E731 - R-hat as a density
+    heard = sorted((msg for msg in received.positions if msg.robot != state.robot), key=lambda msg: msg.robot)
+    neighbours = np.array([msg.position for msg in heard], dtype=float).reshape(-1, 2)
+    values = m.value if context.static_miss is None else m.value * context.static_miss
+    model = lambda x: context.grid.interpolate(values, x)  # noqa: E731 - R-hat as a density
     gradient = local_gradient(position, neighbours, model, context.space, params.sensing)
 
     target = -1
@@ -155,6 +158,7 @@ def step(state: CoverageState, received: Received, context: CoverageContext) -> 
             distances = centroid_distances(position, tess.centroids, params.motion.max_step)
         else:
             distances = np.maximum(route_distances(context.routes, context.grid, position), params.motion.max_step)
+            unvisited &= np.isfinite(distances)  # a cell no route reaches is never a target
         scores = interest(t, k, tess.areas, unvisited, context.strategy, distances)
         target = choose_target(stay, scores)
     if target >= 0 and context.routes is not None:
@@ -170,5 +174,5 @@ def step(state: CoverageState, received: Received, context: CoverageContext) -> 
     new_state = CoverageState(state.robot, t + 1, position, m, k, cell, visiting, target, travel)
     outgoing: list = [PositionMessage(state.robot, t, position.copy())]
     if len(neighbours):
-        outgoing.append(MapMessage(state.robot, t, m))  # an encounter: share the map
+        outgoing.append(MapMessage(state.robot, t, m, tuple(msg.robot for msg in heard)))  # an encounter: share the map
     return new_state, Command(displacement, stopped), outgoing

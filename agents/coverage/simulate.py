@@ -38,10 +38,12 @@ class Run(NamedTuple):
     snapshots: dict
 
 
-def apply_move(position: np.ndarray, displacement: np.ndarray, context: CoverageContext) -> np.ndarray:
-    """The world's kinematics: move unless that leaves Omega (then stay put)."""
-    new = position + displacement
-    return new if context.space.contains(new[None, :])[0] else position.copy()
+def apply_move(position: np.ndarray, displacement: np.ndarray, context: CoverageContext, dt: float | None = None) -> np.ndarray:
+    """The world's kinematics: a straight move that stops where it would leave Omega or cross an
+    obstacle (``MissionSpace.travel``). With ``dt``, the move is the emulator's holonomic body
+    integrating the velocity ``displacement / dt`` for ``dt`` (bit for bit what its world does)."""
+    new = position + (displacement / dt) * dt if dt is not None else position + displacement
+    return context.space.travel(position, new)
 
 
 def simulate(
@@ -53,10 +55,14 @@ def simulate(
     snapshot_times: Sequence[int] = (),
     stop_when_all_stopped: bool = False,
     states: Sequence[CoverageState] | None = None,
+    merge: bool = True,
+    dt: float | None = None,
 ) -> Run:
     """Run len(starts) robots for ``iterations`` steps with the true density ``density``.
 
     ``states`` continues earlier robots (their maps and clocks) from positions ``starts``.
+    A map message reaches the robots it is addressed to (those whose position its sender heard)
+    within range; ``merge = False`` drops every map message. ``dt``: see :func:`apply_move`.
     """
     if iterations < 0:
         raise ValueError(f"iterations must be >= 0, got {iterations}")
@@ -83,7 +89,7 @@ def simulate(
             )
             states[i], command, outgoing = step(state, received, context)
             outgoing_all.append(outgoing)
-            moves.append(apply_move(current[i], command.displacement, context))
+            moves.append(apply_move(current[i], command.displacement, context, dt))
             row_cells.append(states[i].cell)
             row_visits.append(states[i].visiting)
             row_targets.append(states[i].target)
@@ -94,7 +100,10 @@ def simulate(
         for i in range(n):
             for j in range(n):
                 if i != j and np.linalg.norm(current[i] - current[j]) <= radio:
-                    inbox[j].extend(outgoing_all[i])
+                    inbox[j].extend(
+                        m for m in outgoing_all[i]
+                        if isinstance(m, PositionMessage) or (merge and j in m.to)
+                    )
         positions.append(np.array(moves))
         cells.append(row_cells)
         visits.append(row_visits)

@@ -6,6 +6,7 @@ cells are free or blocked; integrals over Omega become sums over free cells.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
@@ -49,6 +50,78 @@ class MissionSpace:
         for obstacle in self.obstacles:
             inside &= ~poly_.inside(obstacle, points)
         return inside
+
+    def travel(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Where a straight move from ``start`` (2,) toward ``end`` (2,) stops, (2,).
+
+        The move stops where it would first cross the outer boundary or an obstacle edge: the
+        whole path is checked, so a thin obstacle between two free points stops it too. Returns
+        ``end`` itself (same values) when the segment never leaves Omega; otherwise the point of
+        the segment 1e-9 m before the first crossing (never behind ``start``), a point of Omega
+        (:meth:`contains`). A ``start`` outside Omega is returned unchanged.
+
+        The segment is cut at every point where it meets an edge (boundary and obstacles
+        together, one vectorized (E,) intersection test; collinear overlaps included); between
+        two cuts membership of Omega cannot change, so the move stops at the start of the first
+        piece whose midpoint is not in Omega (or at ``end`` if only ``end`` is out, e.g. on an
+        edge). Touching a vertex or an edge without entering the far side does not stop it.
+        """
+        start = np.asarray(start, dtype=float).reshape(2)
+        end = np.asarray(end, dtype=float).reshape(2)
+        if not self.contains(start[None, :])[0]:
+            return start.copy()
+        d = end - start
+        length = float(np.hypot(d[0], d[1]))
+        if length == 0.0:
+            return end.copy()
+        a, b = self._edges
+        e = b - a  # (E, 2)
+        w = a - start  # (E, 2)
+        denom = d[0] * e[:, 1] - d[1] * e[:, 0]  # cross(d, e), (E,)
+        cross_we = w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]
+        cross_wd = w[:, 0] * d[1] - w[:, 1] * d[0]
+        scale = length * np.hypot(e[:, 0], e[:, 1])
+        tol = 1e-12
+        parallel = np.abs(denom) <= tol * scale
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = cross_we / denom  # along the move, (E,)
+            u = cross_wd / denom  # along the edge, (E,)
+        hit = ~parallel & (t >= -tol) & (t <= 1.0 + tol) & (u >= -tol) & (u <= 1.0 + tol)
+        # Edges on the move's line: the move meets them where its parameter covers their ends.
+        dd = length * length
+        collinear = parallel & (np.abs(cross_wd) <= tol * scale)
+        ta = (w[:, 0] * d[0] + w[:, 1] * d[1]) / dd
+        tb = ((b[:, 0] - start[0]) * d[0] + (b[:, 1] - start[1]) * d[1]) / dd
+        lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
+        overlap = collinear & (hi >= -tol) & (lo <= 1.0 + tol)
+        if not hit.any() and not overlap.any():
+            return end.copy()  # meets no edge: all of it is on the side of start, in Omega
+        cuts = np.concatenate([[0.0, 1.0], t[hit], lo[overlap], hi[overlap]])
+        cuts = np.unique(np.clip(cuts, 0.0, 1.0))
+        mids = 0.5 * (cuts[:-1] + cuts[1:])
+        probes = np.concatenate([start + mids[:, None] * d, end[None, :]])
+        inside = self.contains(probes)
+        if inside.all():
+            return end.copy()
+        first = int(np.argmin(inside))
+        stop = cuts[first] if first < len(mids) else 1.0
+        before = max(stop - 1e-9 / length, 0.0)
+        # The backed-off point lies on a piece whose midpoint is in Omega, or at start; check it
+        # anyway (ray casting near an edge) and fall back to the last free midpoint, then start.
+        candidates = [before] + ([float(mids[first - 1])] if first > 0 else [])
+        for c in candidates:
+            point = start + c * d
+            if self.contains(point[None, :])[0]:
+                return point
+        return start.copy()
+
+    @functools.cached_property
+    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every edge of the boundary and the obstacles: start points (E, 2), end points (E, 2)."""
+        polygons = (self.boundary, *self.obstacles)
+        a = np.concatenate(polygons)
+        b = np.concatenate([np.roll(p, -1, axis=0) for p in polygons])
+        return a, b
 
 
 class Grid(NamedTuple):

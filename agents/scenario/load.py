@@ -24,6 +24,7 @@ from agents.scenario.schema import (
     RESERVED_IDS,
     Loss,
     RobotPath,
+    GridDensity,
     Scenario,
     deployment_separation,
     WaypointPath,
@@ -76,10 +77,34 @@ def loads(data: bytes | str, source: str = "<string>", search: str | None = None
     except msgspec.ValidationError as exc:
         key, reason = _translate(exc)
         raise ScenarioError(f"{source}: {key}: {reason}") from None
+    scenario = _resolve_files(scenario, source, search)
     return validate(with_behaviours(scenario, source, search), source)
 
 
-def _agent_behaviour(agent: Any, kind: str, where: str, source: str, default: str | None = None) -> Any:
+def _resolve_files(s: Scenario, source: str, search: str | None) -> Scenario:
+    """A ``[coverage]`` grid density file made absolute (relative to ``search``, the scenario's
+    folder) and pinned by its sha256, so the scenario means the same bytes in every process."""
+    if s.coverage is None or not isinstance(s.coverage.density, GridDensity):
+        return s
+    from agents.scenario.coverage import file_sha256, load_grid_file
+
+    spec = s.coverage.density
+    path = Path(spec.file)
+    if not path.is_absolute():
+        path = Path(search or ".") / path
+    try:
+        load_grid_file(path)
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: coverage.density.file: {exc}") from None
+    digest = file_sha256(path)
+    if spec.sha256 and spec.sha256 != digest:
+        raise ScenarioError(f"{source}: coverage.density.sha256: file {str(path)!r} has sha256 {digest}, not {spec.sha256}")
+    density = msgspec.structs.replace(spec, file=str(path.resolve()), sha256=digest)
+    return msgspec.structs.replace(s, coverage=msgspec.structs.replace(s.coverage, density=density))
+
+
+def _agent_behaviour(agent: Any, kind: str, where: str, source: str, default: str | None = None,
+                     scenario: Scenario | None = None) -> Any:
     """``agent`` with its ``behaviour`` table validated into its behaviour's params Struct (and a
     robot's ``body`` resolved); raises :class:`ScenarioError` naming the dotted key."""
     from agents import behaviours
@@ -118,7 +143,8 @@ def _agent_behaviour(agent: Any, kind: str, where: str, source: str, default: st
         if body not in bodies.MODELS or body == "static":
             known = ", ".join(repr(b) for b in bodies.MODELS if b != "static")
             raise ScenarioError(f"{source}: {where}.body: unknown body model {body!r} for a robot (known: {known})")
-        if "odometry" in spec.sensors and body != "unicycle":
+        sensors = spec.sensors_of(agent, scenario) if scenario is not None else spec.sensors
+        if "odometry" in sensors and body != "unicycle":
             raise ScenarioError(f"{source}: {where}.body: behaviour {name!r} reads odometry, which needs body = \"unicycle\", got {body!r}")
         changes["body"] = body
     return msgspec.structs.replace(agent, **changes)
@@ -136,12 +162,26 @@ def with_behaviours(s: Scenario, source: str = "<scenario>", search: str | None 
     # With a [deployment] table the beacons design and the deployers carry, unless they say otherwise.
     beacon_default = "designer" if s.deployment is not None else None
     deployers = {d.id for d in s.deployment.deployers} if s.deployment is not None else set()
+    # With a [coverage] table the robots cover: on a holonomic body when they know their true
+    # position, on a unicycle (odometry for the EKF) when they localize.
+    robot_default = "coverage" if s.coverage is not None else None
     beacons = tuple(_agent_behaviour(b, "beacon", f"beacons[{i}]", source, beacon_default) for i, b in enumerate(s.beacons))
     robots = tuple(
-        _agent_behaviour(r, "robot", f"robots[{i}]", source, "deployer" if r.id in deployers else None)
+        _agent_behaviour(_coverage_body(r, s), "robot", f"robots[{i}]", source, "deployer" if r.id in deployers else robot_default, s)
         for i, r in enumerate(s.robots)
     )
     return msgspec.structs.replace(s, beacons=beacons, robots=robots)
+
+
+def _coverage_body(r: Any, s: Scenario) -> Any:
+    """A coverage robot without a ``body``: holonomic with perfect localization, else unicycle."""
+    if s.coverage is None or r.body is not None:
+        return r
+    raw = r.behaviour
+    name = raw.__struct_config__.tag if isinstance(raw, msgspec.Struct) else (raw or {}).get("kind", "coverage") if isinstance(raw, dict) else None
+    if name != "coverage":
+        return r
+    return msgspec.structs.replace(r, body="holonomic" if s.coverage.localization == "perfect" else "unicycle")
 
 
 def agent(kind: str, spec: dict[str, Any], source: str = "<spawn>") -> Any:
@@ -240,7 +280,12 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
                     if not polygon.contains(mission, np.asarray(p)):
                         yield f"robots[{i}].path.points[{j}]", f"{list(p)} is outside the mission polygon"
 
-    localizing = [r.id for r in s.robots if r.localize]
+    perfect = set()
+    if s.coverage is not None and s.coverage.localization == "perfect":
+        from agents.scenario.coverage import coverage_robots
+
+        perfect = set(coverage_robots(s))  # they read the truth: their localize flag is moot
+    localizing = [r.id for r in s.robots if r.localize and r.id not in perfect]
     if localizing and len(s.beacons) < 3:
         yield "beacons", (
             f"robot {localizing[0]!r} localizes, which needs at least 3 beacons (ToTal); "
@@ -249,6 +294,9 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
 
     if s.deployment is not None:
         yield from _deployment_problems(s, seen, mission if mission_ok else None)
+
+    if s.coverage is not None:
+        yield from _coverage_problems(s, mission if mission_ok else None)
 
     if s.duration < s.dt:
         yield "duration", f"{s.duration} s is shorter than one tick (dt = {s.dt} s)"
@@ -295,6 +343,48 @@ def _deployment_problems(s: Scenario, seen: dict[str, str], mission: np.ndarray 
         yield "deployment.deployers", 'placement = "carried" needs at least one deployer robot'
     if d.placement == "direct" and d.deployers:
         yield "deployment.deployers", 'deployers carry beacons only with placement = "carried"'
+
+
+def _coverage_problems(s: Scenario, mission: np.ndarray | None) -> Iterator[tuple[str, str]]:
+    """The ``[coverage]`` table's checks beyond the schema (obstacles, starts, density, timing)."""
+    from agents.scenario.coverage import coverage_robots, obstacle_problems, space_of
+
+    c = s.coverage
+    assert c is not None
+    if mission is None:
+        return
+    yield from obstacle_problems(s)
+    if obstacle_problems(s):
+        return
+    space = space_of(s)
+    robots = set(coverage_robots(s))
+    if not robots:
+        yield "robots", "[coverage] needs at least one robot with the coverage behaviour"
+    for i, r in enumerate(s.robots):
+        if r.id in robots and not space.contains(np.asarray(r.pose[:2], dtype=float))[0]:
+            yield f"robots[{i}].pose", f"{list(r.pose[:2])} is inside an obstacle"
+        if r.id in robots and c.localization == "estimated" and not r.localize:
+            yield f"robots[{i}].localize", 'a coverage robot with localization = "estimated" must localize (or set [coverage] localization = "perfect")'
+        if r.id in robots and c.localization == "estimated" and r.body != "unicycle":
+            yield f"robots[{i}].body", f'a coverage robot that localizes reads odometry, which needs body = "unicycle", got {r.body!r}'
+    if c.speed * s.dt >= c.radius:
+        yield "coverage.speed", f"{c.speed} m/s moves {c.speed * s.dt:g} m per tick, not less than the sensing radius ({c.radius} m)"
+    if c.grid > c.radius:
+        yield "coverage.grid", f"{c.grid} m cells are coarser than the sensing radius ({c.radius} m)"
+    x0, y0, x1, y1 = space.bounds
+    cells = round((x1 - x0) / c.grid) * round((y1 - y0) / c.grid)
+    if cells > 4_000_000:
+        yield "coverage.grid", f"{c.grid} m gives {cells} grid cells over the mission; use a coarser grid"
+    elif cells and round((x1 - x0) / c.grid) * round((y1 - y0) / c.grid) < c.cells:
+        yield "coverage.cells", f"{c.cells} Voronoi cells need at least as many grid cells, the grid has {cells}"
+    if c.settle >= s.duration:
+        yield "coverage.settle", f"{c.settle} s is not shorter than the run ({s.duration} s)"
+    density = c.density
+    for j, bump in enumerate(getattr(density, "bumps", ())):
+        if bump.end is not None and not bump.end > bump.start:
+            yield f"coverage.density.bumps[{j}].end", f"must be after start ({bump.start} s), got {bump.end} s"
+    if getattr(density, "bumps", None) == ():
+        yield "coverage.density.bumps", "needs at least one bump"
 
 
 def validate(s: Scenario, source: str = "<scenario>") -> Scenario:

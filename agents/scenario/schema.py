@@ -74,10 +74,11 @@ from typing import Annotated, Any, Literal, Union
 import msgspec
 import numpy as np
 
+from agents.coverage import params as cover
 from agents.deployment import params as deploy
 from agents.localization import params as thesis
 from agents import polygon
-__all__ = ["TAU", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
+__all__ = ["TAU", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi
 
@@ -314,6 +315,106 @@ def deployment_self_range(d: Deployment) -> float:
     return d.self_range if d.self_range is not None else deploy.self_range(d.d_max)
 
 
+# --------------------------------------------------------------------------- coverage
+
+
+#: What a coverage robot does each tick (``agents.coverage.exploration.STRATEGIES``).
+COVERAGE_STRATEGIES = ("gradient", "lloyd", "F1", "F2", "F3")
+
+
+class Bump(_Schema):
+    """One Gaussian bump of the event density: ``weight`` x N(x; centre(t), spread^2 I).
+
+    ``spread`` is the standard deviation per axis (m; the thesis's peaks have spread^2 = 0.02,
+    0.025, 0.03). The bump exists while ``start <= t < end`` (s; ``end`` absent: for ever) and its
+    centre moves at ``velocity`` (m/s) from ``centre`` at t = 0: a moving target.
+    """
+
+    centre: Point
+    spread: Positive
+    weight: Positive = 1.0
+    start: NonNegative = 0.0
+    end: Positive | None = None
+    velocity: Point = (0.0, 0.0)
+
+
+class UniformDensity(_Schema, tag_field="kind", tag="uniform"):
+    """R(x) = 1 / |Omega| on the free part of the mission."""
+
+
+class BumpsDensity(_Schema, tag_field="kind", tag="bumps"):
+    """R(x, t) = sum_k w_k N(x; c_k(t), s_k^2 I) / sum_k w_k over the bumps alive at t (Eq. 55 with
+    weights; the default is the thesis's three peaks, Eq. 56)."""
+
+    bumps: tuple[Bump, ...] = tuple(
+        Bump(centre=c, spread=math.sqrt(v)) for c, v in cover.THESIS_PEAKS
+    )
+
+
+class GridDensity(_Schema, tag_field="kind", tag="grid"):
+    """R given per cell by a ``.npy`` file of shape (ny, nx) over the mission's bounding box
+    (row 0 at the bottom), sampled at the nearest cell. ``file`` is relative to the scenario's
+    folder (the loader makes it absolute and records its ``sha256``, so a changed file is a
+    different scenario)."""
+
+    file: str
+    sha256: str = ""
+
+
+DensitySpec = Union[UniformDensity, BumpsDensity, GridDensity]
+
+
+class StaticSensors(_Schema):
+    """Mixed coverage (thesis Sec. 5.5): once the planner robot (the first coverage robot) has
+    visited every cell, it places up to ``count`` static sensing beacons on the peaks of its model
+    R-hat, then greedily until every cell with R-hat > ``r_min`` is covered with probability
+    >= ``threshold`` (C_th, Eq. 51) by the range model of Eq. 50 (``r``, ``r_l``, ``lam``,
+    ``beta``; m). The robots then cover the residual R-hat (1 - C_static)."""
+
+    count: Annotated[int, msgspec.Meta(ge=1)] = 10
+    threshold: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = cover.CoverageParams().coverage_threshold
+    r_min: Positive = cover.CoverageParams().r_min
+    r: Positive = cover.RangeSensorParams().r
+    r_l: NonNegative = cover.RangeSensorParams().r_l
+    lam: NonNegative = cover.RangeSensorParams().lam
+    beta: Positive = cover.RangeSensorParams().beta
+
+
+class Coverage(_Schema):
+    """Robots that cover and explore (thesis ch. 5, Sec. 6.3): the ``[coverage]`` table.
+
+    Robots default to the ``coverage`` behaviour (:mod:`agents.behaviours.coverage`), which runs
+    ``agents.coverage.robot.step`` once per tick: ``strategy`` (``"gradient"``: Eq. 37;
+    ``"lloyd"``; ``"F1"``/``"F2"``/``"F3"``: Eqs. 41, 58, 59; a robot's own ``behaviour.strategy``
+    overrides it), at most ``speed`` (m/s) x dt per tick. The world senses R(x, t) (``density``)
+    at the grid cells (side ``grid``, m) within ``radius`` (D, m) of each robot's TRUE position;
+    the robot models detection as p0 exp(-lam |x - s|) (Eq. 57) and uses its estimated position
+    (EKF + ToTal, on a unicycle) unless ``localization = "perfect"`` (the truth, on a holonomic
+    body). ``obstacles``: polygons inside the mission that block motion (a move stops where it
+    would cross one) and sensing (their cells are not free). ``cells`` Voronoi cells (a CVT of
+    the free grid, ``lloyd_iterations``, seeded by the run seed) are what exploration visits; a
+    visit counts for ``memory`` s (0: for ever). ``merge``: robots that hear each other exchange
+    their maps as deltas. ``settle`` (s): at the end of the run the robots hold still, stop
+    sensing and only exchange maps. ``static``: mixed coverage (:class:`StaticSensors`).
+    """
+
+    strategy: Literal["gradient", "lloyd", "F1", "F2", "F3"] = "F3"
+    speed: Positive = round(cover.MotionParams().max_step / cover.ITERATION_S, 12)
+    merge: bool = True
+    localization: Literal["estimated", "perfect"] = "estimated"
+    density: DensitySpec = BumpsDensity()
+    grid: Positive = cover.CoverageParams().grid_spacing
+    radius: Positive = cover.SensingParams().radius
+    p0: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = cover.SensingParams().p0
+    lam: NonNegative = cover.SensingParams().lam
+    obstacles: tuple[tuple[Point, ...], ...] = ()
+    cells: Annotated[int, msgspec.Meta(ge=1)] = cover.ExplorationParams().cells
+    lloyd_iterations: Count = cover.ExplorationParams().lloyd_iterations
+    memory: NonNegative = float(cover.ExplorationParams().memory or 0) * cover.ITERATION_S
+    settle: NonNegative = 0.0
+    static: StaticSensors | None = None
+
+
 class Scenario(_Schema):
     """One run: mission polygon, agents, sensors, radio, tick length, duration, seed.
 
@@ -333,6 +434,7 @@ class Scenario(_Schema):
     radio: Radio = Radio()
     localization: Localization = Localization()
     deployment: Deployment | None = None
+    coverage: Coverage | None = None
 
 
 

@@ -4,8 +4,11 @@
 true poses, moved by their body models (:mod:`agents.world.bodies`), read by sensor models
 (:mod:`agents.world.sensors`), and the link table of each tick (:class:`bus.channel.LinkModel`).
 The agent set may grow (spawned agents join) and shrink (agents leave) between ticks; every
-array is keyed by the agents' ids in join order. :mod:`agents.world.clock` runs the lockstep
-protocol over it; :mod:`agents.world.process` is the world's OS process.
+array is keyed by the agents' ids in join order. With a ``[coverage]`` table the obstacles and
+the mission's boundary block motion: a move stops where it would cross one
+(:meth:`agents.coverage.space.MissionSpace.travel`) and :attr:`World.blocked` records it.
+:mod:`agents.world.clock` runs the lockstep protocol over it; :mod:`agents.world.process` is
+the world's OS process.
 """
 
 from __future__ import annotations
@@ -33,10 +36,7 @@ class WorldAgent:
     behaviour: behaviours.BehaviourSpec
     body: str
     joined: int  # the tick it joined (0 for the scenario's agents)
-
-    @property
-    def sensors(self) -> tuple[str, ...]:
-        return self.behaviour.sensors
+    sensors: tuple[str, ...] = ()  # what the world reads for it (``BehaviourSpec.sensors_of``)
 
 
 class World:
@@ -52,6 +52,10 @@ class World:
         self.poses = np.zeros((0, 3))
         self.executed = np.zeros((0, 2))
         self.actuations = np.zeros((0, 2))
+        #: Per agent (ids order): whether its last move was stopped by an obstacle or the
+        #: boundary of a ``[coverage]`` mission (the world's truth; never set without one).
+        self.blocked = np.zeros(0, dtype=bool)
+        self._space: Any = None  # the [coverage] mission space, built at the first move
         self.tick = 0
         for b in s.beacons:
             self.add(b, "beacon")
@@ -71,13 +75,14 @@ class World:
         body = "static" if kind == "beacon" else spec.body
         if pose is None:
             pose = (*spec.position, 0.0) if kind == "beacon" else spec.pose
-        agent = WorldAgent(spec.id, kind, spec, behaviour, body, self.tick)
+        agent = WorldAgent(spec.id, kind, spec, behaviour, body, self.tick, behaviour.sensors_of(spec, self.scenario))
         self.agents[spec.id] = agent
         self.index[spec.id] = len(self.ids)
         self.ids.append(spec.id)
         self.poses = np.concatenate([self.poses, np.asarray(pose, dtype=float).reshape(1, 3)])
         self.executed = np.concatenate([self.executed, np.zeros((1, 2))])
         self.actuations = np.concatenate([self.actuations, np.zeros((1, 2))])
+        self.blocked = np.concatenate([self.blocked, np.zeros(1, dtype=bool)])
         return agent
 
     def remove(self, agent_id: str) -> None:
@@ -88,6 +93,7 @@ class World:
         self.poses = np.delete(self.poses, i, axis=0)
         self.executed = np.delete(self.executed, i, axis=0)
         self.actuations = np.delete(self.actuations, i, axis=0)
+        self.blocked = np.delete(self.blocked, i)
         self.index = {a: k for k, a in enumerate(self.ids)}
 
     def update_links(self) -> None:
@@ -111,8 +117,11 @@ class World:
 
     def advance(self) -> None:
         """Tick k -> k+1: every body model moves its agents (the link table is
-        :meth:`update_links`'s, once joins and leaves are applied)."""
+        :meth:`update_links`'s, once joins and leaves are applied). With a ``[coverage]`` table
+        each moving agent's move is then cut where it would cross an obstacle or the boundary
+        (heading and executed motion as the body model gave them; :attr:`blocked`)."""
         dt = self.scenario.dt
+        before = self.poses[:, :2].copy() if self.scenario.coverage is not None else None
         for name, advance in bodies.MODELS.items():
             group = [i for i, a in enumerate(self.ids) if self.agents[a].body == name]
             if name == "static" or not group:
@@ -121,7 +130,27 @@ class World:
             poses, executed = advance(self.poses[group], self.actuations[group], specs, dt, self.rng)
             self.poses[group] = poses
             self.executed[group] = executed
+        if before is not None:
+            self._stop_at_obstacles(before)
         self.tick += 1
+
+    def _stop_at_obstacles(self, before: np.ndarray) -> None:
+        """Cut every moving agent's move from ``before`` (N, 2) at the ``[coverage]`` mission's
+        obstacles and boundary; set :attr:`blocked`."""
+        if self._space is None:
+            from agents.scenario.coverage import space_of
+
+            self._space = space_of(self.scenario)
+        for i, a in enumerate(self.ids):
+            if self.agents[a].body == "static":
+                continue
+            moved = self.poses[i, :2]
+            if np.array_equal(moved, before[i]):
+                self.blocked[i] = False  # standing still crosses nothing
+                continue
+            stopped = self._space.travel(before[i], moved)
+            self.blocked[i] = not np.array_equal(stopped, moved)
+            self.poses[i, :2] = stopped
 
     def positions(self) -> np.ndarray:
         """Positions (N, 2) of every agent, in :attr:`ids` order."""

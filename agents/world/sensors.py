@@ -10,6 +10,10 @@ comes from the world's RNG in one fixed-shape draw per model and tick, in reader
   ``sensors.range`` and ``|bearing| <= sensors.fov / 2``, + N(0, sensors.bearing_var), sorted
   by beacon id; a beacon does not see itself.
 - ``pose``: the true pose (a perfect positioning sensor, for runs without localization error).
+- ``density``: with a ``[coverage]`` table, the event density R(x, t) (t = tick x dt) at the
+  free grid cells within D + ``sensing_margin(grid)`` of the reader's TRUE position, exactly
+  :func:`agents.coverage.robot.sense`'s reading, in ``readings["density"] = {"cells": [...],
+  "values": [...]}``; no noise, no RNG draw (nothing without a ``[coverage]`` table).
 """
 
 from __future__ import annotations
@@ -73,12 +77,32 @@ def read_pose(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
     return [{"pose": tuple(float(c) for c in world.poses[i])} for i in readers]
 
 
+def read_density(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
+    """``readings["density"]`` of each reader: ``cells`` (flat grid indices) and ``values`` (R there)."""
+    if world.scenario.coverage is None:
+        return [{} for _ in readers]
+    from agents.coverage.robot import sensing_margin
+    from agents.scenario.coverage import setup as coverage_setup
+
+    setup = coverage_setup(world.scenario)
+    grid = setup.grid
+    radius = setup.params.sensing.radius + sensing_margin(grid)
+    t = world.tick * world.scenario.dt
+    out = []
+    for i in readers:
+        cells = grid.cells_within(world.poses[i, :2], radius)
+        values = setup.density(grid.centres[cells], t)
+        out.append({"readings": {"density": {"cells": cells.tolist(), "values": np.asarray(values, dtype=float).tolist()}}})
+    return out
+
+
 #: Sensor model name -> read function, in the order the world reads them (the order of the RNG
 #: draws): the built-in ones, then those registered by plug-ins.
 MODELS = {
     "odometry": read_odometry,
     "bearings": read_bearings,
     "pose": read_pose,
+    "density": read_density,
 }
 
 
