@@ -4,7 +4,8 @@ The semantic parts read the message kinds of :mod:`bus.messages`: agents from ``
 from ``Tick``, the radio from ``Radio`` (transmissions) and ``ChannelReport`` (every receiver's
 delivery and drop decisions), the control plane from ``Stats`` (published) against the file's
 own counts (recorded), localization from ``state/<robot>`` against ``truth/<robot>`` at equal
-``sim_ns``.
+``sim_ns``; a ``[deployment]`` or ``[coverage]`` scenario adds its section
+(:mod:`recordings.deployment`, :mod:`recordings.coverage`), fed in the same pass.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import msgspec
 
 from bus import keys, messages
 from bus.codec import decoder
-from recordings import deployment, reader
+from recordings import coverage, deployment, reader
 from recordings.digest import digest_of
 
 NS_PER_S = 1e9
@@ -53,6 +54,8 @@ def summarize(path: Path) -> dict[str, Any]:
     attachments = reader.attachments(path)
     # the [deployment] section (recordings.deployment), fed in this same pass
     deploy = deployment.Accumulator.from_attachments(attachments, f"{path}: {deployment.SCENARIO}")
+    # the [coverage] section (recordings.coverage), fed in this same pass
+    cover = coverage.Accumulator.from_attachments(attachments, f"{path}: {coverage.SCENARIO}")
     for record in reader.records(path):
         topics[record.key] += 1
         triples.append((record.sim_ns, record.key, record.data))
@@ -73,6 +76,8 @@ def summarize(path: Path) -> dict[str, Any]:
             continue
         if deploy is not None:
             deploy.add(message)
+        if cover is not None:
+            cover.add(message)
         if isinstance(message, messages.Join):
             joined.append({"id": message.id, "tick": message.tick, "parent": message.parent, "kind": message.kind})
         elif isinstance(message, messages.Leave):
@@ -122,6 +127,7 @@ def summarize(path: Path) -> dict[str, Any]:
             "max_error": max(errors) if errors else None,
         },
         "deployment": deploy.result() if deploy is not None else None,
+        "coverage": cover.result() if cover is not None else None,
         "recorder": meta.get("recorder", {}),
         "digest": digest_of(triples, meta.get("run", {}), attachments),
     }
@@ -149,5 +155,7 @@ def format_summary(s: dict[str, Any]) -> str:
     ]
     if s.get("deployment") is not None:
         lines += deployment.format_lines(s["deployment"])
+    if s.get("coverage") is not None:
+        lines += coverage.format_lines(s["coverage"])
     lines.append(f"digest         {s['digest']}")
     return "\n".join(lines)

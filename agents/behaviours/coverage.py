@@ -21,7 +21,8 @@ reachable cell visited, and every robot that hears one covers the residual densi
 Events (``event/<robot>``): ``visit`` {cell, t} at the start of each visit of a Voronoi cell;
 ``map`` {digest, known, visited} when its map changed; ``stalled`` {target, position, ticks}
 when it tried to move for :data:`STALL_TICKS` ticks without moving (blocked, never silent);
-``all_visited`` {t}; ``static_claim`` {sites, region, threshold, achieved}; ``step_failed``
+``all_visited`` {t}; ``static_claim`` {sites, region (the informative cells the sites cover with
+probability >= C_th), informative (how many cells have R-hat > R_MIN), complete, threshold, achieved}; ``step_failed``
 {count, error} (a step that raised is skipped: the robot holds still, never dies of numerics).
 """
 
@@ -52,6 +53,8 @@ from bus.messages import PositionReply, PositionRequest, Radio, Sense
 STALL_TICKS = 10
 #: A tick "moved" when the position changed by more than this fraction of the commanded step.
 STALL_FRACTION = 0.1
+#: Commands shorter than this fraction of the step (gradient creep near a maximum) are not tries.
+STALL_MIN_STEP = 0.25
 
 
 class CoverageRobot(behaviours.NoParams, tag_field="kind", tag="coverage"):
@@ -162,9 +165,13 @@ class CoverageBehaviour(RobotBehaviour):
         p = self.setup.params
         m = self.cstate.map
         sites, achieved = mixed.place_static_sensors(m.value, self.setup.grid, p.r_min, p.coverage_threshold, p.range_sensor, c.count)
-        region = mixed.informative_region(m.value, self.setup.grid, p.r_min)
+        informative = mixed.informative_region(m.value, self.setup.grid, p.r_min)
+        # Claim only what the sites meet (Eq. 51): all of R-hat > R_MIN when ``count`` sufficed.
+        covered = joint_range_coverage(self.setup.grid.centres[informative], sites, p.range_sensor) if len(sites) else np.zeros(len(informative))
+        region = informative[covered >= p.coverage_threshold]
         events.append(("static_claim", {
             "sites": [[float(x), float(y)] for x, y in sites], "region": [int(i) for i in region],
+            "informative": int(len(informative)), "complete": bool(len(region) == len(informative)),
             "threshold": p.coverage_threshold, "achieved": float(achieved), "t": tick,
         }))
         return [lockstep.SpawnRequest(kind="beacon", spec={"position": [float(x), float(y)], "behaviour": {"kind": "static_sensor"}})
@@ -186,7 +193,7 @@ class CoverageBehaviour(RobotBehaviour):
 
     def _stall(self, position: np.ndarray, wanted: float, target: int, events: list) -> None:
         """Count ticks spent trying to move without moving; report once per episode."""
-        if self.previous is not None and wanted > 0:
+        if self.previous is not None and wanted >= STALL_MIN_STEP * self.setup.params.motion.max_step:
             moved = float(np.linalg.norm(position - self.previous))
             self.trying = self.trying + 1 if moved < STALL_FRACTION * wanted else 0
         else:
@@ -228,8 +235,7 @@ class CoverageBehaviour(RobotBehaviour):
             try:
                 self.cstate, command, _ = step(self.cstate, Received(r, tuple(positions), tuple(maps)), self.context)
                 displacement, target = command.displacement, self.cstate.target
-                wanted = 0.0 if command.stopped and target < 0 else self.setup.params.motion.max_step
-                self._stall(position, wanted, target, events)
+                self._stall(position, float(np.linalg.norm(displacement)), target, events)
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 self.failed += 1
                 events.append(("step_failed", {"count": self.failed, "error": f"{type(exc).__name__}: {exc}"}))

@@ -18,7 +18,7 @@ from agents.coverage.exploration import STRATEGIES, centroid_distances, choose_t
 from agents.coverage.maps import CoverageMap, empty_map, merge, record_samples, record_visit, visited_mask
 from agents.coverage.objective import local_coverage, local_gradient
 from agents.coverage.params import CoverageParams, MotionParams
-from agents.coverage.routes import Routes, route_distances, route_step
+from agents.coverage.routes import Routes, clear_step, route_distances, route_step
 from agents.coverage.space import Grid, MissionSpace
 from agents.coverage.voronoi import Tessellation
 
@@ -169,6 +169,8 @@ def step(state: CoverageState, received: Received, context: CoverageContext) -> 
         displacement, stopped = move_towards(position, tess.centroids[target], params.motion), False
     else:
         displacement, stopped = gradient_move(gradient, params.motion)
+        if context.routes is not None and not stopped:
+            displacement = clear_step(context.space, context.grid, position, displacement)  # slide along walls
 
     travel = state.travel + (float(np.linalg.norm(position - state.position)) if state.cell >= 0 else 0.0)
     new_state = CoverageState(state.robot, t + 1, position, m, k, cell, visiting, target, travel)

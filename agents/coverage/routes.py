@@ -59,9 +59,27 @@ def route_distances(routes: Routes, grid: Grid, position: np.ndarray) -> np.ndar
 
 
 def _clear(space: MissionSpace, a: np.ndarray, b: np.ndarray, spacing: float) -> bool:
-    n = max(int(np.ceil(np.linalg.norm(b - a) / (0.5 * spacing))), 1)
-    samples = a + np.linspace(0.0, 1.0, n + 1)[:, None] * (b - a)
-    return bool(np.all(space.contains(samples)))
+    """Whether the world would carry a straight move a -> b to its end (the world's own test)."""
+    return bool(np.array_equal(space.travel(a, b), b))
+
+
+def clear_step(space: MissionSpace, grid: Grid, position: np.ndarray, displacement: np.ndarray) -> np.ndarray:
+    """``displacement`` if the world lets it through; else the clear move of the same length on
+    the step circle closest in direction to it (sliding along a wall), zero if none points forward."""
+    position, displacement = np.asarray(position, dtype=float), np.asarray(displacement, dtype=float)
+    length = float(np.linalg.norm(displacement))
+    if length == 0.0 or _clear(space, position, position + displacement, grid.spacing):
+        return displacement
+    angles = np.arange(32) * (2.0 * np.pi / 32)
+    directions = np.column_stack([np.cos(angles), np.sin(angles)])
+    order = np.argsort(-(directions @ (displacement / length)), kind="stable")
+    for k in order:
+        if directions[k] @ displacement <= 0.0:
+            break
+        candidate = position + length * directions[k]
+        if _clear(space, position, candidate, grid.spacing):
+            return candidate - position
+    return np.zeros(2)
 
 
 def route_step(

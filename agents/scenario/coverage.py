@@ -24,7 +24,7 @@ from agents.coverage.routes import Routes, route_fields
 from agents.coverage.space import Grid, MissionSpace, grid as make_grid
 from agents.coverage.voronoi import Tessellation, tessellate
 from agents import polygon
-from agents.scenario.schema import BumpsDensity, Coverage, GridDensity, Scenario, UniformDensity
+from agents.scenario.schema import BumpsDensity, Coverage, GridDensity, Scenario, UniformDensity, n_ticks
 
 #: R(x, t): points (M, 2), simulated time (s) -> (M,).
 TimedDensity = Callable[[np.ndarray, float], np.ndarray]
@@ -187,3 +187,22 @@ def obstacle_problems(s: Scenario) -> list[tuple[str, str]]:
         if outside:
             out.append((f"{key}[{outside[0]}]", f"{vertices[outside[0]].tolist()} is outside the mission polygon"))
     return out
+
+
+def library_run(s: Scenario, iterations: int | None = None):
+    """The pure library's run of the scenario's coverage robots (``agents.coverage.simulate``):
+    same setup, starts, strategy, merge flag, radio range and holonomic kinematics, the density
+    at t = 0, no loss. What the robot processes must reproduce with perfect localization on a
+    lossless radio. -> ``simulate.Run`` (positions (T + 1, N, 2), robots in :attr:`CoverageSetup.robots` order)."""
+    from agents.coverage.simulate import simulate
+
+    st = setup(s)
+    c = s.coverage or Coverage()
+    robots = {r.id: r for r in s.robots}
+    starts = [robots[r].pose[:2] for r in st.robots]
+    strategies = {getattr(robots[r].behaviour, "strategy", None) or c.strategy for r in st.robots}
+    if len(strategies) != 1:
+        raise ValueError("library_run needs one strategy for every coverage robot")
+    steps = iterations if iterations is not None else n_ticks(s)
+    return simulate(starts, st.context(strategies.pop()), lambda p: st.density(p, 0.0), steps,
+                    radio_range=s.radio.range, merge=c.merge, dt=s.dt)

@@ -178,7 +178,12 @@ def _coverage_body(r: Any, s: Scenario) -> Any:
     if s.coverage is None or r.body is not None:
         return r
     raw = r.behaviour
-    name = raw.__struct_config__.tag if isinstance(raw, msgspec.Struct) else (raw or {}).get("kind", "coverage") if isinstance(raw, dict) else None
+    if raw is None:
+        name = "coverage"
+    elif isinstance(raw, msgspec.Struct):
+        name = raw.__struct_config__.tag
+    else:
+        name = raw.get("kind") if isinstance(raw, dict) else None
     if name != "coverage":
         return r
     return msgspec.structs.replace(r, body="holonomic" if s.coverage.localization == "perfect" else "unicycle")
