@@ -225,20 +225,23 @@ class CoverageBehaviour(RobotBehaviour):
         settling = self.settle_from is not None and tick >= self.settle_from
         displacement, target = np.zeros(2), self.cstate.target
         reading = (sense.readings.get("density") if sense is not None else None) or {"cells": [], "values": []}
-        if settling or not np.all(np.isfinite(position)):
-            m = before
-            for message in sorted(maps, key=lambda msg: (msg.t, msg.robot)):
-                m = merge(m, message.map)
-            self.cstate = self.cstate._replace(map=m)
-        else:
+        stepped = False
+        if not settling and np.all(np.isfinite(position)):
             r = Reading(position, np.asarray(reading["cells"], dtype=np.int64), np.asarray(reading["values"], dtype=float))
             try:
                 self.cstate, command, _ = step(self.cstate, Received(r, tuple(positions), tuple(maps)), self.context)
                 displacement, target = command.displacement, self.cstate.target
                 self._stall(position, float(np.linalg.norm(displacement)), target, events)
+                stepped = True
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 self.failed += 1
                 events.append(("step_failed", {"count": self.failed, "error": f"{type(exc).__name__}: {exc}"}))
+        if not stepped:
+            # Settling, lost, or a failed step: still keep what the peers sent (their deltas are acknowledged).
+            m = before
+            for message in sorted(maps, key=lambda msg: (msg.t, msg.robot)):
+                m = merge(m, message.map)
+            self.cstate = self.cstate._replace(map=m)
         self.previous = position
         after = self.cstate.map
         if self.exchange.note(before, after, tick) or not np.array_equal(before.visited, after.visited):

@@ -45,8 +45,11 @@ def _full_size(m: CoverageMap, packed: dict[str, bytes], base: int, upto: int) -
     seen = int(np.count_nonzero(m.visited >= 0))
     sizes = {"cells": 4 * known, "values": 8 * known, "stamps": 4 * known, "writers": 2 * known,
              "visits": 4 * seen, "visited": 4 * seen}
-    actual = len(msgspec.json.encode(MapDelta(base=base, upto=upto, **packed)))
-    return actual + sum(_b64(sizes[k]) - _b64(len(packed[k])) for k in sizes)
+    actual = len(msgspec.json.encode(MapDelta(base=base, upto=upto, **packed)))  # with full=0: one digit
+    full = actual + sum(_b64(sizes[k]) - _b64(len(packed[k])) for k in sizes)
+    while len(str(full + len(str(full)) - 1)) != len(str(full)):
+        full += 1  # a carry into one more digit
+    return full + len(str(full)) - 1
 
 
 @dataclass
