@@ -56,7 +56,8 @@ def execute_inproc(
     t0 = time.monotonic()
     writer = RecordingWriter(out)
     writer.add_metadata("run", {"run": run, **metadata(s, run)})
-    writer.add_attachment("scenario.toml", scn.to_toml_bytes(s), media_type="application/toml")
+    for name, data in scn.attachments(s).items():
+        writer.add_attachment(name, data, media_type="application/toml" if name.endswith(".toml") else "application/octet-stream")
     sink = Sink(writer, run)
     hub = Hub(run, record=lambda key, payload: sink.write(key, payload, None))
     launcher = hub.endpoint("launcher")

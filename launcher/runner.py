@@ -236,7 +236,7 @@ def execute(
                     run=run,
                     path=out,
                     metadata=metadata(s, run),
-                    attachments={"scenario.toml": scn.to_toml_bytes(s)},
+                    attachments=scn.attachments(s),
                 )
                 if await_alive(["recorder"]):
                     raise RuntimeError("the recorder did not come up (no alive/recorder token)")

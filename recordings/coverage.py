@@ -46,7 +46,10 @@ file gone) gives ``{"error": "..."}`` instead of the section.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import tempfile
 import tomllib
 from array import array
 from pathlib import Path
@@ -113,6 +116,26 @@ def load_scenario(data: bytes, source: str = SCENARIO):
         return scn.loads(data, source=source), None
     except Exception as exc:  # ScenarioError, or whatever a half-importable plug-in raises
         return None, f"cannot load the scenario: {exc}"
+
+
+def _with_density_file(data: bytes, attachments: dict[str, bytes]) -> bytes:
+    """The scenario TOML with its grid density file pointing at the recording's own copy
+    (``density.npy``, written once per content to the temp folder), so the section needs no
+    file outside the recording."""
+    from agents.scenario.canonical import DENSITY_ATTACHMENT
+
+    density = attachments.get(DENSITY_ATTACHMENT)
+    if density is None:
+        return data
+    try:
+        spec = tomllib.loads(data.decode("utf-8"))["coverage"]["density"]
+        old = spec["file"]
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError):
+        return data
+    copy = Path(tempfile.gettempdir()) / f"beaconswarm-density-{hashlib.sha256(density).hexdigest()}.npy"
+    if not copy.is_file():
+        copy.write_bytes(density)
+    return data.replace(json.dumps(old).encode(), json.dumps(str(copy)).encode())
 
 
 class _Truths:
@@ -189,7 +212,7 @@ class Accumulator:
         data = attachments.get(SCENARIO)
         if data is None:
             return None
-        scenario, error = load_scenario(data, source)
+        scenario, error = load_scenario(_with_density_file(data, attachments), source)
         if scenario is None and error is None:
             return None
         return cls(scenario, error)

@@ -60,3 +60,20 @@ def to_toml_bytes(s: Scenario) -> bytes:
     _emit(msgspec.to_builtins(with_behaviours(s)), "", "", out)
     return ("\n".join(out) + "\n").encode()
 
+
+
+#: The recording's attachment holding a ``[coverage]`` grid density file's bytes.
+DENSITY_ATTACHMENT = "density.npy"
+
+
+def attachments(s: Scenario) -> dict[str, bytes]:
+    """What a recording attaches so that it means its scenario alone: the canonical TOML
+    (``scenario.toml``) and the files the scenario names (a grid density, ``density.npy``)."""
+    from pathlib import Path
+
+    from agents.scenario.schema import GridDensity
+
+    out = {"scenario.toml": to_toml_bytes(s)}
+    if s.coverage is not None and isinstance(s.coverage.density, GridDensity):
+        out[DENSITY_ATTACHMENT] = Path(s.coverage.density.file).read_bytes()
+    return out

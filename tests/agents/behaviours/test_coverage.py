@@ -227,3 +227,57 @@ def test_same_scenario_and_seed_give_the_same_digest(tmp_path):
     assert a == b
     other = inspect.summarize(run(scn.with_overrides(s, seed=2), tmp_path, "c"))["digest"]
     assert other != a
+
+
+def test_a_grid_density_file_is_sensed_and_travels_inside_the_recording(tmp_path):
+    """``density = {kind = "grid"}``: the world senses the file's values; the recording carries the
+    file, so inspect needs nothing outside it (the file is gone by then)."""
+    values = np.zeros((20, 20))
+    values[14:18, 2:6] = 5.0  # one hot block in the top-left corner
+    values += 0.01
+    folder = tmp_path / "scenario"
+    folder.mkdir()
+    np.save(folder / "hot.npy", values)
+    text = FOUR.format(duration=6.0, strategy="gradient").replace(
+        'strategy = "gradient"', 'strategy = "gradient"\n[coverage.density]\nkind = "grid"\nfile = "hot.npy"')
+    (folder / "s.toml").write_text(text)
+    s = scn.load(folder / "s.toml")
+    assert s.coverage.density.sha256 and Path(s.coverage.density.file).is_absolute()
+    path = run(s, tmp_path)
+    (folder / "hot.npy").unlink()
+    c = inspect.summarize(path)["coverage"]
+    assert "error" not in c and c["F_final"] > 0
+    # r3 starts at (0.1, 0.9), inside the block's reach: the local gradient takes it up into the block
+    recorded = truths(path)
+    end = np.asarray(recorded[("r3", scn.n_ticks(s))])
+    assert 0.1 <= end[0] <= 0.3 and 0.7 <= end[1] <= 0.9
+
+
+def test_a_moving_bump_is_followed_by_the_gradient(tmp_path):
+    """A moving target (``velocity``): the robot's map keeps the newest samples, so the local
+    gradient follows the bump across the square; a still bump keeps the robot where it was."""
+    ends = {}
+    for speed in (0.0, 0.01):
+        text = f"""
+name = "moving"
+seed = 0
+dt = 0.1
+duration = 40.0
+[[robots]]
+id = "r1"
+pose = [0.3, 0.5, 0.0]
+[coverage]
+localization = "perfect"
+strategy = "gradient"
+[coverage.density]
+kind = "bumps"
+[[coverage.density.bumps]]
+centre = [0.3, 0.5]
+spread = 0.1
+velocity = [{speed}, 0.0]
+"""
+        s = scn.loads(text)
+        recorded = truths(run(s, tmp_path, f"moving{speed}"))
+        ends[speed] = np.asarray(recorded[("r1", scn.n_ticks(s))])
+    assert np.linalg.norm(ends[0.0] - [0.3, 0.5]) < 0.03
+    assert np.linalg.norm(ends[0.01] - [0.7, 0.5]) < 0.1  # the bump is at x = 0.3 + 0.01 * 40
