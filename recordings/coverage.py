@@ -12,7 +12,7 @@ the rest is in the messages:
   static sensors at ``sites`` cover every grid cell of ``region`` with probability >= threshold);
 - ``radio/<agent>``: every transmission (its raw JSON body; the coverage bodies of
   :mod:`agents.coverage.messages` by their ``type`` tag: ``map_delta`` with its ``full`` size,
-  ``map_ack``) and ``channel/<receiver>``: every delivery ``[src, seq, copies, deliver_tick]``;
+  ``coverage_position`` with the ``acks`` it carries) and ``channel/<receiver>``: every delivery ``[src, seq, copies, deliver_tick]``;
 - ``join/<beacon>``: the static sensors the planner placed (their spec position and true pose).
 
 From these the section gives
@@ -79,7 +79,7 @@ SAMPLE_STEP = 0.25
 #: Cap on the samples of the obstacle check (the step grows beyond it).
 MAX_SAMPLES = 5_000_000
 
-_TAG_NONE, _TAG_DELTA, _TAG_ACK = 0, 1, 2
+_TAG_NONE, _TAG_DELTA = 0, 1
 
 
 class _Tagged(msgspec.Struct):
@@ -87,6 +87,7 @@ class _Tagged(msgspec.Struct):
 
     type: str = ""
     full: Any = None
+    acks: Any = None
 
 
 _TAG = msgspec.json.Decoder(_Tagged)
@@ -192,6 +193,7 @@ class Accumulator:
         self.tx_src, self.tx_seq, self.tx_tick = array("q"), array("q"), array("q")
         self.tx_dst, self.tx_bytes, self.tx_tag = array("q"), array("q"), array("b")
         self.full_map_bytes = 0
+        self.acks = 0
         # deliveries: receiver, sender, seq, copies, deliver tick
         self.rx_recv, self.rx_src, self.rx_seq = array("q"), array("q"), array("q")
         self.rx_copies, self.rx_tick = array("q"), array("q")
@@ -256,8 +258,8 @@ class Accumulator:
                 tag = _TAG_DELTA
                 if isinstance(tagged.full, int) and not isinstance(tagged.full, bool):
                     self.full_map_bytes += tagged.full
-            elif tagged is not None and tagged.type == "map_ack":
-                tag = _TAG_ACK
+            elif tagged is not None and tagged.type == "coverage_position" and isinstance(tagged.acks, list):
+                self.acks += len(tagged.acks)  # acks ride on the position broadcast
             self.tx_src.append(self._id(message.src))
             self.tx_seq.append(message.seq)
             self.tx_tick.append(message.tick)
@@ -327,7 +329,7 @@ class Accumulator:
             "map_bytes": map_bytes,
             "full_map_bytes": int(self.full_map_bytes),
             "delta_ratio": map_bytes / self.full_map_bytes if self.full_map_bytes > 0 else None,
-            "acks": int(np.count_nonzero(tags == _TAG_ACK)),
+            "acks": int(self.acks),
             "maps_agree": self._maps_agree(robots),
             "stalled": {r: self.stalled.get(r, 0) for r in robots} | dict(sorted(
                 (a, n) for a, n in self.stalled.items() if a not in robots)),

@@ -9,8 +9,9 @@ estimate from odometry and ToTal fixes, as ``path_follower``), the event density
 - every tick it broadcasts :class:`~agents.coverage.messages.CoveragePosition` (the neighbours
   of Eq. 37; hearing one is an encounter);
 - with ``merge = true`` it sends each robot it heard this tick the :class:`MapDelta` of its
-  map since what that robot acknowledged (:mod:`agents.coverage.exchange`), and acknowledges
-  every delta it receives (:class:`MapAck`); a lost delta or ack is resent.
+  map since what that robot acknowledged (:mod:`agents.coverage.exchange`; entries that robot
+  gave it are left out), and acknowledges every delta it receives in its next position
+  broadcast (:class:`MapAck`); a lost delta or ack is resent.
 
 It moves by the displacement of the step: a velocity for a holonomic body, a go-to-goal
 toward ``estimate + displacement`` for a unicycle. In the last ``[coverage] settle`` seconds it
@@ -28,7 +29,6 @@ probability >= C_th), informative (how many cells have R-hat > R_MIN), complete,
 
 from __future__ import annotations
 
-import hashlib
 import math
 from typing import Annotated, Any, Literal
 
@@ -41,11 +41,12 @@ from agents import scenario as scn
 from agents.behaviours.path_follower import RobotBehaviour
 from agents.coverage import mixed
 from agents.coverage.exchange import MapExchange
-from agents.coverage.maps import merge, visited_mask
+from agents.coverage.maps import CoverageMap, merge_entries
 from agents.coverage.messages import BODIES, CoveragePosition, MapAck, MapDelta
-from agents.coverage.robot import MapMessage, PositionMessage, Reading, Received, initial_state, step
+from agents.coverage.robot import PositionMessage, Reading, Received, initial_state, step
 from agents.coverage.sensing import joint_range_coverage
 from agents.scenario import coverage as cov
+from agents.world.sensors import density_of_reading
 from bus import lockstep
 from bus.messages import PositionReply, PositionRequest, Radio, Sense
 
@@ -72,14 +73,6 @@ def select_sensors(robot: scn.Robot, s: scn.Scenario) -> tuple[str, ...]:
     return ("pose", "density") if perfect else ("odometry", "bearings", "density")
 
 
-def map_digest(m: Any) -> str:
-    """A 16-byte BLAKE2b digest of a coverage map (its four arrays), hex."""
-    h = hashlib.blake2b(digest_size=16)
-    for array in (m.value, m.stamp, m.writer, m.visited):
-        h.update(np.ascontiguousarray(array).tobytes())
-    return h.hexdigest()
-
-
 class CoverageBehaviour(RobotBehaviour):
     """One coverage robot on the runtime (module docstring)."""
 
@@ -98,7 +91,6 @@ class CoverageBehaviour(RobotBehaviour):
         self.exchange = MapExchange(len(self.setup.grid.centres), len(self.setup.tessellation.areas))
         self.settle_from = scn.n_ticks(s) - math.ceil(c.settle / s.dt - 1e-9) if c.settle > 0 else None
         self.reachable = self.setup.reachable
-        self.digest = map_digest(self.cstate.map)
         self.visiting = -1
         self.previous: np.ndarray | None = None
         self.trying = 0
@@ -117,10 +109,9 @@ class CoverageBehaviour(RobotBehaviour):
             body, src = message.body, message.src
             if isinstance(body, CoveragePosition) and src in self.robots and src != self.robot.id:
                 latest[src] = PositionMessage(self.robots.index(src), body.t, np.asarray(body.position, dtype=float))
+                acks += [(src, ack) for ack in body.acks if ack.to == self.robot.id]
             elif isinstance(body, MapDelta) and src in self.robots and src != self.robot.id:
                 deltas.append((src, body))
-            elif isinstance(body, MapAck) and src in self.robots:
-                acks.append((src, body))
             elif isinstance(body, StaticSensorHello):
                 sensors.append(body)
             elif isinstance(body, PositionReply):
@@ -210,43 +201,45 @@ class CoverageBehaviour(RobotBehaviour):
         events: list[tuple[str, dict[str, Any]]] = []
         for src, ack in acks:
             self.exchange.acknowledged(src, ack, tick)
-        maps: list[MapMessage] = []
+        before = self.cstate.map
+        # The peers' deltas merged entry by entry into a copy (the join is the library's merge;
+        # robot.step then gets no maps to merge), acknowledged in this tick's position broadcast.
+        merged, credits, answers = before, [], []
         for src, delta in deltas:
             try:
-                partial, ack = self.exchange.receive(src, delta)
+                entries, ack = self.exchange.receive_entries(src, delta)
             except ValueError as exc:
                 events.append(("bad_map", {"src": src, "error": str(exc)}))
                 continue
-            maps.append(MapMessage(self.robots.index(src), delta.upto, partial))
-            transmit.append((src, ack))
+            if merged is before:
+                merged = CoverageMap(before.value.copy(), before.stamp.copy(), before.writer.copy(), before.visited.copy())
+            merge_entries(merged, entries, inplace=True)
+            credits.append((src, entries))
+            answers.append(ack)
+        self.cstate = self.cstate._replace(map=merged)
         self._learn_static(sensors)
         position, updated = self._position(tick, sense, transmit)
-        before = self.cstate.map
         settling = self.settle_from is not None and tick >= self.settle_from
         displacement, target = np.zeros(2), self.cstate.target
-        reading = (sense.readings.get("density") if sense is not None else None) or {"cells": [], "values": []}
-        stepped = False
         if not settling and np.all(np.isfinite(position)):
-            r = Reading(position, np.asarray(reading["cells"], dtype=np.int64), np.asarray(reading["values"], dtype=float))
             try:
-                self.cstate, command, _ = step(self.cstate, Received(r, tuple(positions), tuple(maps)), self.context)
+                cells, values = density_of_reading(sense.readings.get("density") if sense is not None else None)
+                if len(cells) and (cells.min() < 0 or cells.max() >= len(self.setup.grid.centres)):
+                    raise ValueError("density reading names cells outside the grid")
+                r = Reading(position, cells, values)
+                self.cstate, command, _ = step(self.cstate, Received(r, tuple(positions)), self.context)
                 displacement, target = command.displacement, self.cstate.target
                 self._stall(position, float(np.linalg.norm(displacement)), target, events)
-                stepped = True
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 self.failed += 1
                 events.append(("step_failed", {"count": self.failed, "error": f"{type(exc).__name__}: {exc}"}))
-        if not stepped:
-            # Settling, lost, or a failed step: still keep what the peers sent (their deltas are acknowledged).
-            m = before
-            for message in sorted(maps, key=lambda msg: (msg.t, msg.robot)):
-                m = merge(m, message.map)
-            self.cstate = self.cstate._replace(map=m)
         self.previous = position
-        after = self.cstate.map
-        if self.exchange.note(before, after, tick) or not np.array_equal(before.visited, after.visited):
-            self.digest = map_digest(after)
-            events.append(("map", {"digest": self.digest, "known": int(np.count_nonzero(after.known)),
+        after = self.cstate.map  # settling, lost or a failed step: still what the peers sent
+        changed = self.exchange.note(before, after, tick) or not np.array_equal(before.visited, after.visited)
+        for src, entries in credits:
+            self.exchange.credit(src, entries, after)
+        if changed:
+            events.append(("map", {"digest": self.exchange.digest, "known": int(np.count_nonzero(after.known)),
                                    "visited": int(np.count_nonzero(after.visited >= 0))}))
         if self.cstate.visiting >= 0 and self.cstate.visiting != self.visiting:
             events.append(("visit", {"cell": int(self.cstate.visiting), "t": tick}))
@@ -256,7 +249,7 @@ class CoverageBehaviour(RobotBehaviour):
             events.append(("all_visited", {"t": tick}))
         spawn = self._plan_static(tick, events)
 
-        transmit.append(("*", CoveragePosition(t=tick, position=(float(position[0]), float(position[1])))))
+        transmit.append(("*", CoveragePosition(t=tick, position=(float(position[0]), float(position[1])), acks=answers)))
         if self.cover.merge:
             for heard in positions:
                 peer = self.robots[heard.robot]

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import msgspec
 import numpy as np
 
-from agents.coverage.maps import CoverageMap, empty_map
+from agents.coverage.maps import CoverageMap, Entries, empty_map
 from agents.coverage.messages import MapAck, MapDelta
 
 #: Ticks without progress of a peer's acknowledgement before the sender resends from it.
@@ -34,22 +34,61 @@ RETRY_TICKS = 5
 _DTYPES = {"cells": "<i4", "values": "<f8", "stamps": "<i4", "writers": "<i2", "visits": "<i4", "visited": "<i4"}
 
 
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+
+
+def _mix(x: np.ndarray) -> np.ndarray:
+    """SplitMix64's finalizer, elementwise on uint64 (wrapping arithmetic)."""
+    x = x + _GOLDEN
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+#: Two salts, one row each: the digest is 128 bits, a sum of per-entry hashes (order-free,
+#: updated per change).
+_SALTS = np.array([[0x243F6A8885A308D3], [0x13198A2E03707344]], dtype=np.uint64)
+
+
+def entry_hashes(cells: np.ndarray, values: np.ndarray, stamps: np.ndarray, writers: np.ndarray) -> np.ndarray:
+    """(2, K) uint64 hashes of each grid entry (cell, value bits, stamp, writer), one row per salt."""
+    with np.errstate(over="ignore"):
+        h = _mix(np.asarray(cells, dtype=np.int64).astype(np.uint64)[None, :] ^ _SALTS)
+        h = _mix(h ^ np.ascontiguousarray(values, dtype=np.float64).view(np.uint64))
+        h = _mix(h ^ np.asarray(stamps, dtype=np.int64).astype(np.uint64))
+        return _mix(h ^ np.asarray(writers, dtype=np.int64).astype(np.uint64))
+
+
+def visit_hashes(visits: np.ndarray, visited: np.ndarray) -> np.ndarray:
+    """(2, L) uint64 hashes of each Voronoi visit entry (cell, last visit time)."""
+    with np.errstate(over="ignore"):
+        h = _mix(np.asarray(visits, dtype=np.int64).astype(np.uint64)[None, :] ^ (_SALTS ^ np.uint64(0x5A5A5A5A)))
+        return _mix(h ^ np.asarray(visited, dtype=np.int64).astype(np.uint64))
+
+
 def _b64(n: int) -> int:
     """Length of the base64 text of ``n`` bytes (how JSON carries a ``bytes`` field)."""
     return 4 * ((n + 2) // 3)
 
 
-def _full_size(m: CoverageMap, packed: dict[str, bytes], base: int, upto: int) -> int:
-    """Bytes of a delta's JSON body (``packed`` arrays) had it carried the whole map ``m``."""
+def _encoded_size(base: int, upto: int, lengths: dict[str, int], full: int) -> int:
+    """Bytes of the JSON of a ``MapDelta`` whose byte fields have ``lengths`` (without encoding it)."""
+    empty = len(msgspec.json.encode(MapDelta(base=base, upto=upto, cells=b"", values=b"", stamps=b"", writers=b"",
+                                             visits=b"", visited=b"", full=full)))
+    return empty + sum(_b64(n) for n in lengths.values())
+
+
+def _full_size(m: CoverageMap, base: int, upto: int) -> int:
+    """Bytes of a delta's JSON at (base, upto) had it carried the whole map ``m`` (its own
+    ``full`` field included: the size is a fixed point of its digits)."""
     known = int(np.count_nonzero(m.known))
     seen = int(np.count_nonzero(m.visited >= 0))
-    sizes = {"cells": 4 * known, "values": 8 * known, "stamps": 4 * known, "writers": 2 * known,
-             "visits": 4 * seen, "visited": 4 * seen}
-    actual = len(msgspec.json.encode(MapDelta(base=base, upto=upto, **packed)))  # with full=0: one digit
-    full = actual + sum(_b64(sizes[k]) - _b64(len(packed[k])) for k in sizes)
-    while len(str(full + len(str(full)) - 1)) != len(str(full)):
-        full += 1  # a carry into one more digit
-    return full + len(str(full)) - 1
+    lengths = {"cells": 4 * known, "values": 8 * known, "stamps": 4 * known, "writers": 2 * known,
+               "visits": 4 * seen, "visited": 4 * seen}
+    full = _encoded_size(base, upto, lengths, 0)
+    while _encoded_size(base, upto, lengths, full) != full:
+        full = _encoded_size(base, upto, lengths, full)
+    return full
 
 
 @dataclass
@@ -73,23 +112,63 @@ class MapExchange:
     retry: int = RETRY_TICKS
     changed: np.ndarray = field(init=False)  # (C,) version at which each grid entry last changed (-1 never)
     visit_changed: np.ndarray = field(init=False)  # (V,)
+    # (C,), (V,): the peer (index into ``names``) whose delta gave the entry as it is, -1 ours
+    source: np.ndarray = field(init=False)
+    visit_source: np.ndarray = field(init=False)
     peers: dict[str, Peer] = field(default_factory=dict)
+    names: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.changed = np.full(self.grid_cells, -1, dtype=np.int64)
         self.visit_changed = np.full(self.voronoi_cells, -1, dtype=np.int64)
+        self.source = np.full(self.grid_cells, -1, dtype=np.int64)
+        self.visit_source = np.full(self.voronoi_cells, -1, dtype=np.int64)
+        self._hash = np.zeros(2, dtype=np.uint64)
+
+    @property
+    def digest(self) -> str:
+        """A 128-bit digest of the map as of the last :meth:`note` (hex): the wrapping sum of a
+        hash of every known entry, so equal maps give equal digests whatever their history, and
+        it costs only the entries that changed."""
+        return f"{int(self._hash[0]):016x}{int(self._hash[1]):016x}"
+
+    def _rehash(self, m: CoverageMap, cells: np.ndarray, visits: np.ndarray, sign: int) -> None:
+        known = cells[m.stamp[cells] >= 0]
+        seen = visits[m.visited[visits] >= 0]
+        with np.errstate(over="ignore"):
+            total = np.sum(entry_hashes(known, m.value[known], m.stamp[known], m.writer[known]), axis=1, dtype=np.uint64)
+            total = total + np.sum(visit_hashes(seen, m.visited[seen]), axis=1, dtype=np.uint64)
+            self._hash = self._hash + total if sign > 0 else self._hash - total
 
     def peer(self, name: str) -> Peer:
+        self.names.setdefault(name, len(self.names))
         return self.peers.setdefault(name, Peer())
+
+    def credit(self, name: str, e: Entries, m: CoverageMap) -> None:
+        """Entries of ``m`` that are exactly what peer ``name``'s delta ``e`` carried came from it:
+        it holds them already, so deltas to it leave them out (no echo)."""
+        self.peer(name)
+        k = self.names[name]
+        cells = np.asarray(e.cells, dtype=np.int64)
+        same = (m.stamp[cells] == e.stamps) & (m.writer[cells] == e.writers)
+        self.source[cells[same]] = k
+        visits = np.asarray(e.visits, dtype=np.int64)
+        self.visit_source[visits[m.visited[visits] == e.visited]] = k
 
     def note(self, before: CoverageMap, after: CoverageMap, version: int) -> int:
         """Mark the entries that differ between ``before`` and ``after`` as changed at ``version``;
         returns how many grid entries changed."""
-        grid = (after.stamp != before.stamp) | (after.writer != before.writer) | ~(
-            (after.value == before.value) | (np.isnan(after.value) & np.isnan(before.value))
-        )
+        # bit patterns: equal NaNs (unknown) compare equal, one comparison per array
+        grid = (after.stamp != before.stamp) | (after.writer != before.writer) | (
+            np.ascontiguousarray(after.value).view(np.int64) != np.ascontiguousarray(before.value).view(np.int64))
+        visits = after.visited != before.visited
+        cells, seen = np.nonzero(grid)[0], np.nonzero(visits)[0]
+        self._rehash(before, cells, seen, -1)
+        self._rehash(after, cells, seen, +1)
         self.changed[grid] = version
-        self.visit_changed[after.visited != before.visited] = version
+        self.visit_changed[visits] = version
+        self.source[grid] = -1
+        self.visit_source[visits] = -1
         return int(np.count_nonzero(grid))
 
     def delta(self, name: str, m: CoverageMap, version: int, tick: int) -> MapDelta | None:
@@ -99,8 +178,9 @@ class MapExchange:
         if p.sent > p.acked and tick - p.progress >= self.retry:
             p.sent, p.progress = p.acked, tick  # no ack progress: resend from the acknowledged version
         base = max(p.sent, p.acked)
-        cells = np.nonzero(self.changed > base)[0]
-        visits = np.nonzero(self.visit_changed > base)[0]
+        k = self.names[name]
+        cells = np.nonzero((self.changed > base) & (self.source != k))[0]
+        visits = np.nonzero((self.visit_changed > base) & (self.visit_source != k))[0]
         if base >= 0 and len(cells) == 0 and len(visits) == 0:
             return None
         if p.sent <= p.acked:
@@ -111,11 +191,15 @@ class MapExchange:
             "visits": visits, "visited": m.visited[visits],
         }
         packed = {k: np.ascontiguousarray(v, dtype=_DTYPES[k]).tobytes() for k, v in arrays.items()}
-        return MapDelta(base=int(base), upto=int(version), full=_full_size(m, packed, int(base), int(version)), **packed)
+        return MapDelta(base=int(base), upto=int(version), full=_full_size(m, int(base), int(version)), **packed)
 
-    def receive(self, name: str, delta: MapDelta) -> tuple[CoverageMap, MapAck]:
-        """The delta from peer ``name`` as a map to merge (unknown elsewhere), and our ack."""
-        arrays = {k: np.frombuffer(getattr(delta, k), dtype=_DTYPES[k]) for k in _DTYPES}
+    def receive_entries(self, name: str, delta: MapDelta) -> tuple[Entries, MapAck]:
+        """The entries of the delta from peer ``name`` and our ack; ``ValueError`` for a malformed
+        delta (nothing of ours changes then)."""
+        try:
+            arrays = {k: np.frombuffer(getattr(delta, k), dtype=_DTYPES[k]) for k in _DTYPES}
+        except ValueError as exc:
+            raise ValueError(f"map delta byte fields are not whole arrays: {exc}") from None
         n, v = len(arrays["cells"]), len(arrays["visits"])
         if any(len(arrays[k]) != n for k in ("values", "stamps", "writers")) or len(arrays["visited"]) != v:
             raise ValueError("map delta arrays differ in length")
@@ -126,15 +210,22 @@ class MapExchange:
             raise ValueError(f"map delta names Voronoi cells outside 0..{self.voronoi_cells - 1}")
         if n and (arrays["stamps"].min() < 0 or arrays["writers"].min() < 0):
             raise ValueError("map delta has negative stamps or writers")
-        m = empty_map(self.grid_cells, self.voronoi_cells)
-        m.value[cells] = arrays["values"]
-        m.stamp[cells] = arrays["stamps"]
-        m.writer[cells] = arrays["writers"]
-        m.visited[visits] = arrays["visited"]
+        if np.any(np.diff(cells) <= 0) or np.any(np.diff(visits) <= 0):
+            raise ValueError("map delta cells and visits must be strictly ascending (each named once)")
+        e = Entries(cells, arrays["values"].astype(float), arrays["stamps"].astype(np.int64),
+                    arrays["writers"].astype(np.int64), visits, arrays["visited"].astype(np.int64))
         p = self.peer(name)
         if delta.base <= p.have:
             p.have = max(p.have, delta.upto)
-        return m, MapAck(upto=delta.upto, have=p.have)
+        return e, MapAck(upto=delta.upto, have=p.have, to=name)
+
+    def receive(self, name: str, delta: MapDelta) -> tuple[CoverageMap, MapAck]:
+        """The delta from peer ``name`` as a map to merge (unknown elsewhere), and our ack."""
+        e, ack = self.receive_entries(name, delta)
+        m = empty_map(self.grid_cells, self.voronoi_cells)
+        m.value[e.cells], m.stamp[e.cells], m.writer[e.cells] = e.values, e.stamps, e.writers
+        m.visited[e.visits] = e.visited
+        return m, ack
 
     def acknowledged(self, name: str, ack: MapAck, tick: int) -> None:
         """Peer ``name`` holds our map up to ``ack.have``; a gap (``have < upto``) means resend from there."""

@@ -65,11 +65,16 @@ def record_samples(m: CoverageMap, cells: np.ndarray, values: np.ndarray, t: int
         raise ValueError(f"cells must index the map's {len(m.value)} grid cells")
     # A cell re-sensed with the value the map holds keeps its entry: the map changes only with
     # news, so deltas carry news only and robots that stop learning end with identical maps.
+    unique, last = np.unique(cells[::-1], return_index=True)
+    if len(unique) != len(cells):  # a cell named twice: its last value counts
+        keep = np.sort(len(cells) - 1 - last)
+        cells, values = cells[keep], values[keep]
     news = ~(m.known[cells] & (m.value[cells] == values))
     cells, values = cells[news], values[news]
-    sample = empty_map(len(m.value), len(m.visited))
-    sample.value[cells], sample.stamp[cells], sample.writer[cells] = values, t, robot
-    return merge(m, sample)
+    n = len(cells)
+    e = Entries(cells, values, np.full(n, t, dtype=np.int64), np.full(n, robot, dtype=np.int64),
+                np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    return merge_entries(m, e)[0]
 
 
 def record_visit(m: CoverageMap, cell: int, t: int) -> CoverageMap:
@@ -94,6 +99,36 @@ def merge(a: CoverageMap, b: CoverageMap) -> CoverageMap:
         np.where(take_b, b.writer, a.writer),
         np.maximum(a.visited, b.visited),
     )
+
+
+class Entries(NamedTuple):
+    """Some entries of a map: grid ``cells`` (K,) (distinct) with their ``values``, ``stamps``,
+    ``writers`` (K,), and Voronoi ``visits`` (L,) (distinct) with their ``visited`` times (L,)."""
+
+    cells: np.ndarray
+    values: np.ndarray
+    stamps: np.ndarray
+    writers: np.ndarray
+    visits: np.ndarray
+    visited: np.ndarray
+
+
+def merge_entries(m: CoverageMap, e: Entries, inplace: bool = False) -> tuple[CoverageMap, np.ndarray, np.ndarray]:
+    """The join of ``m`` and a map holding only the entries ``e`` (exactly :func:`merge`'s
+    result), computed on those entries alone: O(K + L), not O(C). ``inplace`` writes into ``m``'s
+    arrays (the caller owns them). -> (map, grid cells taken from ``e``, visits taken)."""
+    cells = np.asarray(e.cells, dtype=np.int64)
+    va = np.nan_to_num(m.value[cells], nan=-np.inf)
+    vb = np.nan_to_num(np.asarray(e.values, dtype=float), nan=-np.inf)
+    sa, sb, wa, wb = m.stamp[cells], e.stamps, m.writer[cells], e.writers
+    take = (sb > sa) | ((sb == sa) & ((wb > wa) | ((wb == wa) & (vb > va))))
+    visits = np.asarray(e.visits, dtype=np.int64)
+    later = e.visited > m.visited[visits]
+    out = m if inplace else CoverageMap(m.value.copy(), m.stamp.copy(), m.writer.copy(), m.visited.copy())
+    taken = cells[take]
+    out.value[taken], out.stamp[taken], out.writer[taken] = e.values[take], sb[take], wb[take]
+    out.visited[visits[later]] = e.visited[later]
+    return out, taken, visits[later]
 
 
 def maps_equal(a: CoverageMap, b: CoverageMap) -> bool:

@@ -180,19 +180,17 @@ class Grid(NamedTuple):
         """
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         (x0, y0), h, (ny, nx) = self.origin, self.spacing, self.shape
-        field = np.nan_to_num(np.asarray(values, dtype=float).reshape(ny, nx), nan=0.0)
+        field = np.asarray(values, dtype=float)
         u = np.clip((points[:, 0] - x0) / h - 0.5, 0.0, nx - 1.0)
         v = np.clip((points[:, 1] - y0) / h - 0.5, 0.0, ny - 1.0)
         i0 = np.minimum(np.floor(u).astype(np.int64), max(nx - 2, 0))
         j0 = np.minimum(np.floor(v).astype(np.int64), max(ny - 2, 0))
         i1, j1 = np.minimum(i0 + 1, nx - 1), np.minimum(j0 + 1, ny - 1)
         fu, fv = u - i0, v - j0
-        return (
-            field[j0, i0] * (1 - fu) * (1 - fv)
-            + field[j0, i1] * fu * (1 - fv)
-            + field[j1, i0] * (1 - fu) * fv
-            + field[j1, i1] * fu * fv
-        )
+        # NaN -> 0 on the gathered corners only (the same numbers as cleaning the whole field)
+        c00, c01, c10, c11 = np.nan_to_num(
+            field.ravel()[np.stack([j0 * nx + i0, j0 * nx + i1, j1 * nx + i0, j1 * nx + i1])], nan=0.0)
+        return c00 * (1 - fu) * (1 - fv) + c01 * fu * (1 - fv) + c10 * (1 - fu) * fv + c11 * fu * fv
 
 
 def grid(space: MissionSpace, spacing: float) -> Grid:

@@ -12,12 +12,15 @@ comes from the world's RNG in one fixed-shape draw per model and tick, in reader
 - ``pose``: the true pose (a perfect positioning sensor, for runs without localization error).
 - ``density``: with a ``[coverage]`` table, the event density R(x, t) (t = tick x dt) at the
   free grid cells within D + ``sensing_margin(grid)`` of the reader's TRUE position, exactly
-  :func:`agents.coverage.robot.sense`'s reading, in ``readings["density"] = {"cells": [...],
-  "values": [...]}``; no noise, no RNG draw (nothing without a ``[coverage]`` table).
+  :func:`agents.coverage.robot.sense`'s reading, in ``readings["density"] = {"cells": <base64
+  of int32 little-endian>, "values": <base64 of float64 little-endian>}`` (a few hundred cells a
+  tick: packed, a third of the JSON lists' size and no number parsing; :func:`density_of_reading`
+  unpacks it); no noise, no RNG draw (nothing without a ``[coverage]`` table).
 """
 
 from __future__ import annotations
 
+import base64
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -92,8 +95,31 @@ def read_density(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
     for i in readers:
         cells = grid.cells_within(world.poses[i, :2], radius)
         values = setup.density(grid.centres[cells], t)
-        out.append({"readings": {"density": {"cells": cells.tolist(), "values": np.asarray(values, dtype=float).tolist()}}})
+        out.append({"readings": {"density": density_reading(cells, values)}})
     return out
+
+
+def density_reading(cells: np.ndarray, values: np.ndarray) -> dict[str, str]:
+    """The ``density`` reading of grid ``cells`` (K,) with R ``values`` (K,), packed (module doc)."""
+    return {
+        "cells": base64.b64encode(np.ascontiguousarray(cells, dtype="<i4").tobytes()).decode("ascii"),
+        "values": base64.b64encode(np.ascontiguousarray(values, dtype="<f8").tobytes()).decode("ascii"),
+    }
+
+
+def density_of_reading(reading: dict[str, Any] | None) -> tuple[np.ndarray, np.ndarray]:
+    """``(cells (K,) int64, values (K,) float)`` of a ``density`` reading (empty if none);
+    ``ValueError`` for a malformed one."""
+    if not reading:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    try:
+        cells = np.frombuffer(base64.b64decode(reading["cells"], validate=True), dtype="<i4").astype(np.int64)
+        values = np.frombuffer(base64.b64decode(reading["values"], validate=True), dtype="<f8").astype(float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"malformed density reading: {exc}") from None
+    if cells.shape != values.shape:
+        raise ValueError(f"density reading has {len(cells)} cells but {len(values)} values")
+    return cells, values
 
 
 #: Sensor model name -> read function, in the order the world reads them (the order of the RNG

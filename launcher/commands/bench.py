@@ -15,7 +15,7 @@ from launcher.commands.arguments import positive_float, positive_int
 BENCHES = {
     "localization": "agents.localization.bench",
     "deployment": "launcher.bench_deployment",
-    "coverage": "agents.coverage.bench",
+    "coverage": "launcher.bench_coverage",
     "swarm": "launcher.bench_swarm",
 }
 

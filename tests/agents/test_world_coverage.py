@@ -143,16 +143,17 @@ def test_the_density_sensor_reads_what_sense_gives_at_the_true_position():
     reading = got["readings"]["density"]
     t = world.tick * s.dt
     want = sense(lambda p: cs.density(p, t), cs.grid, world.poses[i, :2], cs.params)
-    assert reading["cells"] == want.cells.tolist() and len(reading["cells"]) > 0
-    assert reading["values"] == want.values.tolist()  # bit for bit
-    assert all(isinstance(c, int) for c in reading["cells"]) and all(isinstance(v, float) for v in reading["values"])
+    cells, values = sensors.density_of_reading(reading)
+    assert cells.tolist() == want.cells.tolist() and len(cells) > 0
+    assert values.tolist() == want.values.tolist()  # bit for bit
+    assert all(isinstance(v, str) for v in reading.values())  # JSON-ready, packed
     # The disk is D + margin around the truth, over free cells only (none inside the box).
-    centres = cs.grid.centres[reading["cells"]]
+    centres = cs.grid.centres[cells]
     assert np.linalg.norm(centres - world.poses[i, :2], axis=1).max() <= cs.params.sensing.radius + math.sqrt(2) * cs.grid.spacing
     assert cs.space.contains(centres).all()
     # At another time the moving bump gives other values: t is the world's tick x dt.
     at_zero = sense(lambda p: cs.density(p, 0.0), cs.grid, world.poses[i, :2], cs.params)
-    assert reading["values"] != at_zero.values.tolist()
+    assert values.tolist() != at_zero.values.tolist()
     # The model draws nothing from the world's RNG.
     state = world.rng.bit_generator.state
     sensors.MODELS["density"](world, [i, world.index["b1"]])

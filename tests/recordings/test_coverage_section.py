@@ -162,7 +162,8 @@ def base_run(cross=False, last_digests=("fff", "fff"), late_exchange=True) -> Ru
     run.report(11, "b1", delivered=[("r1", seq_pos, 1, 11)])
     d1, raw1 = run.radio(20, "r1", "r2", delta(5000, 3))
     run.report(21, "r2", delivered=[("r1", d1, 1, 21)])
-    a1, _ = run.radio(21, "r2", "r1", {"type": "map_ack", "upto": 3, "have": 3})
+    a1, _ = run.radio(21, "r2", "*", {"type": "coverage_position", "t": 21, "position": [0.5, 0.5],
+                                      "acks": [{"type": "map_ack", "upto": 3, "have": 3, "to": "r1"}]})
     run.report(22, "r1", delivered=[("r2", a1, 1, 22)])
     raws, fulls = [raw1], [5000]
     if late_exchange:
@@ -170,7 +171,8 @@ def base_run(cross=False, last_digests=("fff", "fff"), late_exchange=True) -> Ru
         d3, raw3 = run.radio(96, "r2", "r1", delta(7000, 4))
         run.report(96, "r2", delivered=[("r1", d2, 1, 96)])
         run.report(97, "r1", delivered=[("r2", d3, 1, 97)])
-        a2, _ = run.radio(97, "r1", "r2", {"type": "map_ack", "upto": 4, "have": 4})
+        a2, _ = run.radio(97, "r1", "*", {"type": "coverage_position", "t": 97, "position": [0.5, 0.5],
+                                          "acks": [{"type": "map_ack", "upto": 4, "have": 4, "to": "r2"}]})
         run.report(98, "r2", dropped=[("r1", a2, "loss")])
         raws += [raw2, raw3]
         fulls += [6000, 7000]

@@ -72,7 +72,7 @@ def test_first_contact_sends_the_whole_map_then_deltas_only_what_changed():
     assert np.array_equal(u["stamps"], m1.stamp[u["cells"]]) and np.array_equal(u["writers"], m1.writer[u["cells"]])
     assert sorted(u["visits"].tolist()) == [3, 5] and np.array_equal(u["visited"], [1, 1])
     partial, ack = peer.receive("a", d1)
-    assert maps_equal(partial, m1) and ack == MapAck(upto=1, have=1)
+    assert maps_equal(partial, m1) and (ack.upto, ack.have) == (1, 1)
     x.acknowledged("b", ack, 1)
 
     # version 2: one new cell, one re-sensed with a new value, one re-sensed with the same value (no news)
@@ -137,7 +137,7 @@ def test_merging_a_delta_equals_merging_the_senders_full_map(seed):
         partial, ack = rx.receive("s", d)
         merged = merge(r, partial)
         assert maps_equal(merged, merge(r, s))
-        assert ack == MapAck(upto=t, have=t)
+        assert (ack.upto, ack.have) == (t, t)
         r = merged
         sx.acknowledged("r", ack, t)
 
@@ -235,11 +235,11 @@ def test_an_ack_with_a_gap_makes_the_next_delta_start_from_have():
     p1, ack1 = y.receive("x", deltas[0])
     r = merge(r, p1)
     x2.acknowledged("y", ack1, 1)
-    assert ack1 == MapAck(upto=1, have=1)
+    assert (ack1.upto, ack1.have) == (1, 1)
     # deltas[1] is lost; deltas[2] arrives over a gap: merged, but have stays at 1
     p3, ack3 = y.receive("x", deltas[2])
     r = merge(r, p3)
-    assert ack3 == MapAck(upto=3, have=1)
+    assert (ack3.upto, ack3.have) == (3, 1)
     assert not r.known[20] and r.known[30]  # version 2's cells are missing
     x2.acknowledged("y", ack3, 3)
 
@@ -250,7 +250,7 @@ def test_an_ack_with_a_gap_makes_the_next_delta_start_from_have():
     assert sorted(unpack(d4)["cells"].tolist()) == [20, 21, 30, 31, 50]  # versions 2, 3 and 4
     p4, ack4 = y.receive("x", d4)
     r = merge(r, p4)
-    assert ack4 == MapAck(upto=4, have=4)
+    assert (ack4.upto, ack4.have) == (4, 4)
     assert maps_equal(r, m4)
 
 
@@ -391,7 +391,7 @@ def test_the_exchange_survives_a_malformed_delta_between_good_ones():
     with pytest.raises(ValueError):
         y.receive("x", msgspec.structs.replace(d1, **pack(cells=[1, C + 7])))
     partial, ack = y.receive("x", d1)
-    assert maps_equal(partial, m1) and ack == MapAck(upto=1, have=1)
+    assert maps_equal(partial, m1) and (ack.upto, ack.have) == (1, 1)
 
 
 # --------------------------------------------------------------------------- what full maps would cost
