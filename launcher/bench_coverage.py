@@ -4,14 +4,15 @@ Three parts, measured in one invocation:
 
 - the library: ``agents.coverage.bench`` (one gradient step and one Lloyd step against N and
   grid size), and what one ``agents.coverage.robot.step`` costs per robot-step for N = 50 robots
-  on the setup of ``launcher/scenarios/coverage.toml`` (perfect positions, radio 0.4 m: a few
+  on the swarm's setup (below; perfect positions, radio 0.4 m: a few
   iterations of ``agents.coverage.simulate.simulate``, divided by iterations x N; it includes
   the library's sensing and delivery, and each robot merging the full map of every robot it
   heard). N x that cost is the CPU floor of one tick: no runtime can step the robots faster
   on one core;
-- the swarm: 50 coverage robots (``r01`` .. ``r50`` on a regular grid of starts in the unit
-  square) built from ``coverage.toml`` with ``[coverage] localization = "perfect"`` (holonomic
-  bodies), radio 0.4 m, Bernoulli 20 % loss, 10 s — run over processes (every agent its own
+- the swarm: 50 coverage robots (``r01`` .. ``r50`` on a regular grid of starts) built from
+  ``coverage.toml`` at its robot density — 4 robots per m^2, so a 3.54 m square with the bumps
+  and the Voronoi cells scaled to it, 2 cm grid — with ``[coverage] localization = "perfect"``
+  (holonomic bodies), radio 0.4 m, Bernoulli 20 % loss, 10 s — run over processes (every agent its own
   process on Zenoh, :func:`launcher.runner.execute`) and in one process
   (:func:`launcher.inproc.execute_inproc`), same seed: real-time factor, wall seconds, messages
   and map bytes of each from its recording (``recordings.inspect.summarize``), whether both have
@@ -51,6 +52,8 @@ SWARM_ROBOTS, SWARM_ROBOTS_QUICK = 50, 10
 SWARM_RANGE = 0.4
 SWARM_LOSS = 0.2
 SWARM_DURATION, SWARM_DURATION_QUICK = 10.0, 2.0
+#: The swarm's grid (m): 2 cm cells keep a 3.5 m square at 31k cells (the shipped 1 cm: 125k).
+SWARM_GRID = 0.02
 #: The pure step cost: robots and timed iterations (after a short warm-up).
 STEP_ROBOTS = 50
 STEP_ITERATIONS, STEP_ITERATIONS_QUICK = 20, 5
@@ -111,31 +114,46 @@ class _Progress:
 # --------------------------------------------------------------------------- scenarios
 
 
-def grid_starts(n: int) -> list[tuple[float, float]]:
-    """``n`` starts on a regular grid inside the unit square: ceil(sqrt n) columns, cell centres."""
+def grid_starts(n: int, side: float = 1.0) -> list[tuple[float, float]]:
+    """``n`` starts on a regular grid inside the square [0, side]^2: ceil(sqrt n) columns, cell centres."""
     cols = math.ceil(math.sqrt(n))
     rows = math.ceil(n / cols)
-    return [((i % cols + 0.5) / cols, (i // cols + 0.5) / rows) for i in range(n)]
+    return [(side * (i % cols + 0.5) / cols, side * (i // cols + 0.5) / rows) for i in range(n)]
+
+
+def swarm_side(robots: int) -> float:
+    """Side (m) of the square that gives ``robots`` the shipped scenario's density (4 robots per m^2)."""
+    base = example("coverage")
+    return math.sqrt(robots / len(base.robots))
 
 
 def swarm_scenario(robots: int, duration: float, settle: float | None = None) -> scn.Scenario:
-    """``coverage.toml`` with ``robots`` coverage robots on a grid (module docstring).
+    """``coverage.toml`` scaled to ``robots`` coverage robots at its robot density (module docstring).
 
-    The robots carry no ``body`` and no ``behaviour``, and the scenario goes through its TOML and
-    :func:`agents.scenario.loads`, so the loader resolves them (coverage, holonomic: perfect
-    localization). ``settle``: seconds the robots hold still at the end (default: the shipped
-    scenario's, cut to a fifth of ``duration``)."""
+    The mission is the square of :func:`swarm_side`, the density's bumps and the Voronoi cells
+    scale with it (cells per m^2 kept), the grid is :data:`SWARM_GRID`; the robots start on a
+    regular grid and carry no ``body`` and no ``behaviour``, and the scenario goes through its
+    TOML and :func:`agents.scenario.loads`, so the loader resolves them (coverage, holonomic:
+    perfect localization); no beacons. ``settle``: seconds the robots hold still at the end
+    (default: the shipped scenario's, cut to a fifth of ``duration``)."""
     base = example("coverage")
-    assert base.coverage is not None
+    assert base.coverage is not None and isinstance(base.coverage.density, scn.BumpsDensity)
+    side = swarm_side(robots)
     width = max(2, len(str(robots)))
-    starts = grid_starts(robots)
+    starts = grid_starts(robots, side)
+    bumps = tuple(msgspec.structs.replace(b, centre=(b.centre[0] * side, b.centre[1] * side), spread=b.spread * side)
+                  for b in base.coverage.density.bumps)
     s = msgspec.structs.replace(
         base,
         name=f"coverage{robots}",
         duration=float(duration),
+        mission=((0.0, 0.0), (side, 0.0), (side, side), (0.0, side)),
+        beacons=(),
         robots=tuple(scn.Robot(id=f"r{i + 1:0{width}d}", pose=(x, y, 0.0)) for i, (x, y) in enumerate(starts)),
-        coverage=msgspec.structs.replace(base.coverage, localization="perfect",
-                                         settle=min(base.coverage.settle, duration / 5) if settle is None else settle),
+        coverage=msgspec.structs.replace(
+            base.coverage, localization="perfect", grid=SWARM_GRID, cells=max(base.coverage.cells, round(base.coverage.cells * side * side)),
+            density=msgspec.structs.replace(base.coverage.density, bumps=bumps),
+            settle=min(base.coverage.settle, duration / 5) if settle is None else settle),
         radio=msgspec.structs.replace(base.radio, range=SWARM_RANGE, loss=scn.Bernoulli(p=SWARM_LOSS)),
     )
     return scn.loads(scn.to_toml_bytes(s), source="launcher/bench_coverage.py (coverage.toml, a swarm)")
@@ -162,11 +180,11 @@ def _library_world(s: scn.Scenario):
 
 
 def step_cost(n: int, iterations: int, radio_range: float = SWARM_RANGE) -> dict[str, Any]:
-    """ms per ``robot.step`` for ``n`` robots on ``coverage.toml``'s setup (perfect positions),
+    """ms per ``robot.step`` for ``n`` robots on the swarm's setup (:func:`swarm_scenario`; perfect positions),
     with the robots merging the maps they hear (``simulate``'s default) and without."""
-    s = example("coverage")
+    s = swarm_scenario(n, 1.0)
     _st, context, density = _library_world(s)
-    starts = grid_starts(n)
+    starts = [r.pose[:2] for r in s.robots]
     out: dict[str, Any] = {"N": n, "iterations": iterations, "radio_range": radio_range}
     for merge, key in ((True, "ms_per_robot_step"), (False, "ms_per_robot_step_no_merge")):
         simulate(starts, context, density, STEP_WARMUP, radio_range=radio_range, merge=merge, dt=s.dt)
@@ -338,7 +356,7 @@ def _f(value: Any, spec: str = ".2f") -> str:
 
 
 def _swarm_lines(sw: dict[str, Any], steps: list[dict[str, Any]]) -> list[str]:
-    lines = [f"pure agents.coverage.robot.step on coverage.toml's setup (perfect positions, radio {SWARM_RANGE:g} m; "
+    lines = [f"pure agents.coverage.robot.step on the swarm's setup (perfect positions, radio {SWARM_RANGE:g} m; "
              "simulate, incl. its sensing + delivery):"]
     for st in steps:
         lines.append(f"  N = {st['N']:>3}: {st['ms_per_robot_step']:.2f} ms per robot-step merging the maps heard "

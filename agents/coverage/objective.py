@@ -114,6 +114,28 @@ def local_gradient(
     return g @ _interior_kernel(q.offsets, params) + rim_g @ _rim_kernel(q.rim_offsets, params)
 
 
+def local_terms(
+    position: np.ndarray,
+    neighbours: np.ndarray,
+    density: Density,
+    space: MissionSpace,
+    params: SensingParams,
+) -> tuple[np.ndarray, float]:
+    """``(local_gradient(...), local_coverage(...))`` with the disk's density, miss product and
+    membership evaluated once for both (bit for bit the two functions' results)."""
+    position = _check_position(position)
+    near = _neighbours(position, neighbours, params)
+    q = disk_quadrature(params)
+    x = position + q.offsets
+    dx, mx, cx = density(x), _miss(x, near, params), space.contains(x)
+    g = q.weights * dx * mx * cx
+    y = position + q.rim_offsets
+    rim_g = q.rim_weights * density(y) * _miss(y, near, params) * space.contains(y)
+    gradient = g @ _interior_kernel(q.offsets, params) + rim_g @ _rim_kernel(q.rim_offsets, params)
+    p = detection_at_distance(np.linalg.norm(q.offsets, axis=1), params)
+    return gradient, float(np.sum(q.weights * dx * p * mx * cx))
+
+
 def local_coverage(
     position: np.ndarray,
     neighbours: np.ndarray,

@@ -16,7 +16,7 @@ import numpy as np
 from agents.coverage.density import Density
 from agents.coverage.exploration import STRATEGIES, centroid_distances, choose_target, interest, visit_radii
 from agents.coverage.maps import CoverageMap, empty_map, merge, record_samples, record_visit, visited_mask
-from agents.coverage.objective import local_coverage, local_gradient
+from agents.coverage.objective import local_gradient, local_terms
 from agents.coverage.params import CoverageParams, MotionParams
 from agents.coverage.routes import Routes, clear_step, route_distances, route_step
 from agents.coverage.space import Grid, MissionSpace
@@ -148,11 +148,11 @@ def step(state: CoverageState, received: Received, context: CoverageContext) -> 
     neighbours = np.array([msg.position for msg in heard], dtype=float).reshape(-1, 2)
     values = m.value if context.static_miss is None else m.value * context.static_miss
     model = lambda x: context.grid.interpolate(values, x)  # noqa: E731 - R-hat as a density
-    gradient = local_gradient(position, neighbours, model, context.space, params.sensing)
-
     target = -1
-    if context.strategy != "gradient":
-        stay = local_coverage(position, neighbours, model, context.space, params.sensing)
+    if context.strategy == "gradient":
+        gradient = local_gradient(position, neighbours, model, context.space, params.sensing)
+    else:
+        gradient, stay = local_terms(position, neighbours, model, context.space, params.sensing)
         unvisited = ~visited_mask(m, t, memory)
         if context.routes is None:
             distances = centroid_distances(position, tess.centroids, params.motion.max_step)

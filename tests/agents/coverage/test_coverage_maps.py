@@ -83,3 +83,29 @@ def test_bad_map_input_raises():
         record_visit(m, 2, 0)
     with pytest.raises(ValueError, match="grid_cells"):
         empty_map(0, 1)
+
+
+def test_merge_entries_is_the_merge_of_a_map_holding_only_those_entries():
+    """The sparse join robots use for deltas gives exactly the semilattice's merge (in place too)."""
+    from agents.coverage.maps import Entries, merge_entries
+
+    rng = np.random.default_rng(8)
+    for _ in range(30):
+        m = empty_map(40, 6)
+        m = record_samples(m, rng.choice(40, 20, replace=False), rng.integers(0, 3, 20).astype(float), int(rng.integers(1, 4)), 0)
+        m = record_visit(m, int(rng.integers(6)), int(rng.integers(0, 5)))
+        k = int(rng.integers(0, 15))
+        cells = np.sort(rng.choice(40, k, replace=False))
+        e = Entries(cells, rng.integers(0, 3, k).astype(float), rng.integers(0, 5, k), rng.integers(0, 3, k),
+                    np.array([2, 4]), rng.integers(-1, 6, 2))
+        other = empty_map(40, 6)
+        other.value[cells], other.stamp[cells], other.writer[cells] = e.values, e.stamps, e.writers
+        other.visited[[2, 4]] = e.visited
+        out, taken, _ = merge_entries(m, e)
+        assert maps_equal(out, merge(m, other))
+        # the cells it reports taken are those whose entry is now the delta's
+        mine = (out.stamp[cells] == e.stamps) & (out.writer[cells] == e.writers)
+        assert set(taken.tolist()) <= set(cells[mine].tolist())
+        copy = CoverageMap(m.value.copy(), m.stamp.copy(), m.writer.copy(), m.visited.copy())
+        merge_entries(copy, e, inplace=True)
+        assert maps_equal(copy, out)

@@ -158,3 +158,18 @@ def test_gradient_with_an_obstacle_in_the_disk_matches_finite_differences():
     free_space = gradient_step(s, thesis_density, SQUARE, params)
     assert np.linalg.norm(free_space - numeric) > 0.1 * np.linalg.norm(numeric)  # the obstacle matters
     np.testing.assert_allclose(analytic, numeric, atol=0.03 * np.max(np.abs(numeric)))
+
+
+def test_local_terms_are_the_gradient_and_the_coverage_bit_for_bit():
+    """The robot evaluates its disk once for both Eq. 37 and its share of F."""
+    from agents.coverage import MissionSpace, thesis_density
+    from agents.coverage.objective import local_coverage, local_gradient, local_terms
+    from agents.coverage.params import DEFAULT
+
+    space = MissionSpace.polygon([[0, 0], [1, 0], [1, 1], [0, 1]], [[[0.4, 0.4], [0.6, 0.4], [0.6, 0.6], [0.4, 0.6]]])
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        p, near = rng.random(2), rng.random((int(rng.integers(0, 4)), 2))
+        g, c = local_terms(p, near, thesis_density, space, DEFAULT.sensing)
+        assert np.array_equal(g, local_gradient(p, near, thesis_density, space, DEFAULT.sensing))
+        assert c == local_coverage(p, near, thesis_density, space, DEFAULT.sensing)

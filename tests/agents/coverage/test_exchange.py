@@ -426,3 +426,22 @@ def test_full_of_a_partial_delta_prices_the_whole_map():
     first = whole.delta("z", m, 19, 19)
     assert d.base == 18 and len(msgspec.json.encode(d)) < 0.5 * d.full
     assert abs(d.full - len(msgspec.json.encode(first))) <= 8  # base and full digits only
+
+
+def test_the_digest_is_of_the_map_not_of_its_history():
+    """Equal maps reached by different histories have equal digests; one entry apart, they differ."""
+    rng = np.random.default_rng(11)
+    a, xa = empty_map(C, V), MapExchange(C, V)
+    for t in range(1, 25):
+        cells = rng.choice(C, 8, replace=False)
+        new = record_visit(record_samples(a, cells, rng.random(8), t, A), int(rng.integers(V)), t)
+        xa.note(a, new, t)
+        a = new
+    xb = MapExchange(C, V)
+    xb.note(empty_map(C, V), merge(empty_map(C, V), a), 1)  # the same map in one step
+    assert xa.digest == xb.digest and len(xa.digest) == 32
+    c = record_samples(a, [int(np.nonzero(~a.known)[0][0])], [0.5], 99, A)
+    xc = MapExchange(C, V)
+    xc.note(empty_map(C, V), c, 1)
+    assert xc.digest != xa.digest
+    assert MapExchange(C, V).digest == "0" * 32  # the empty map
