@@ -38,7 +38,6 @@ import msgspec
 import numpy as np
 
 from bus import keys, messages
-from bus.codec import decoder
 from agents.deployment.consensus import agreed_value
 from recordings import reader
 
@@ -451,18 +450,7 @@ def section(path: Path) -> dict[str, Any] | None:
     acc = Accumulator.from_attachments(reader.attachments(path), f"{path}: {SCENARIO}")
     if acc is None:
         return None
-    structs = {kind: messages.message_type(kind) for kind in KINDS}
-    for record in reader.records(path):
-        try:
-            struct = structs.get(keys.split(record.key)[1])
-        except ValueError:
-            continue
-        if struct is None:
-            continue
-        try:
-            acc.add(decoder(struct).decode(record.data))
-        except (msgspec.DecodeError, msgspec.ValidationError):
-            continue
+    reader.feed(path, KINDS, acc.add)
     return acc.result()
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any, NamedTuple
@@ -105,6 +105,26 @@ def messages(path: Path) -> Iterator[Decoded]:
         except msgspec.DecodeError:
             message = None
         yield Decoded(record.key, record.sim_ns, record.publish_ns, message)
+
+
+def feed(path: Path, kinds: Iterable[str], take: Callable[[Any], None]) -> None:
+    """Hand ``take`` every message of the given ``kinds`` (their :mod:`bus.messages` Structs,
+    radio bodies raw) in file order; messages of other kinds and malformed ones are skipped."""
+    from bus import keys
+    from bus.codec import decoder
+
+    structs = {kind: message_type(kind) for kind in kinds}
+    for record in records(path):
+        try:
+            struct = structs.get(keys.split(record.key)[1])
+        except ValueError:
+            continue
+        if struct is None:
+            continue
+        try:
+            take(decoder(struct).decode(record.data))
+        except (msgspec.DecodeError, msgspec.ValidationError):
+            continue
 
 
 def metadata(path: Path) -> dict[str, dict[str, str]]:

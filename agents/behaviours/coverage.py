@@ -35,8 +35,7 @@ from typing import Annotated, Any, Literal
 import msgspec
 import numpy as np
 
-from agents import behaviours, paths
-from agents import localization as loc
+from agents import behaviours
 from agents import scenario as scn
 from agents.behaviours.path_follower import RobotBehaviour
 from agents.coverage import mixed
@@ -120,21 +119,12 @@ class CoverageBehaviour(RobotBehaviour):
 
     # ------------------------------------------------------------------ the tick
 
-    def _position(self, tick: int, sense: Sense | None, transmit: list) -> tuple[np.ndarray, bool]:
-        """Where the robot believes it is: the truth (perfect) or its EKF (as ``path_follower``)."""
+    def _position(self, tick: int, sense: Sense | None, transmit: list, events: list) -> tuple[np.ndarray, bool]:
+        """Where the robot believes it is: the truth (perfect) or its EKF (``path_follower``'s localization)."""
         if self.perfect:
             pose = sense.pose if sense is not None and sense.pose is not None else (*self.cstate.position, 0.0)
             return np.asarray(pose[:2], dtype=float), False
-        updated = False
-        if sense is not None:
-            if sense.odometry is not None:
-                self.ekf.predict(sense.odometry[0], sense.odometry[1], self.scenario.dt)
-            for beacon in self._wanted(tick, sense):
-                transmit.append((beacon, PositionRequest(wanted=[beacon])))
-            if loc.covariance_trigger(self.ekf.P, self.scenario.localization.trigger):
-                estimate = self._fix(sense)
-                if estimate is not None:
-                    updated = bool(self.ekf.update(estimate.pose, estimate.covariance))
+        updated = self.localize(tick, sense, transmit, events)
         return np.asarray(self.ekf.x, dtype=float).reshape(3)[:2].copy(), updated
 
     def _learn_static(self, sensors: list) -> None:
@@ -177,10 +167,7 @@ class CoverageBehaviour(RobotBehaviour):
         goal = (float(position[0] + displacement[0]), float(position[1] + displacement[1]))
         path = scn.WaypointPath(points=(goal,), speed=self.cover.speed, tolerance=1e-3 * self.cover.speed * dt + 1e-9,
                                 turn_gain=self.own.turn_gain, max_turn=self.own.max_turn)
-        pose = np.asarray(self.ekf.x, dtype=float).reshape(3)
-        command = paths.path_command(msgspec.structs.replace(self.robot, path=path), tick, dt, pose, 0)
-        w_right, w_left = loc.unicycle_to_wheel_speeds(command.v, command.omega, self.robot.wheel_radius, self.robot.axle)
-        return (float(w_right), float(w_left))
+        return self.drive_to(tick, np.asarray(self.ekf.x, dtype=float).reshape(3), goal, path)
 
     def _stall(self, position: np.ndarray, wanted: float, target: int, events: list) -> None:
         """Count ticks spent trying to move without moving; report once per episode."""
@@ -218,7 +205,7 @@ class CoverageBehaviour(RobotBehaviour):
             answers.append(ack)
         self.cstate = self.cstate._replace(map=merged)
         self._learn_static(sensors)
-        position, updated = self._position(tick, sense, transmit)
+        position, updated = self._position(tick, sense, transmit, events)
         settling = self.settle_from is not None and tick >= self.settle_from
         displacement, target = np.zeros(2), self.cstate.target
         if not settling and np.all(np.isfinite(position)):

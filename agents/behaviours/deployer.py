@@ -24,8 +24,7 @@ from typing import Annotated, Any
 import msgspec
 import numpy as np
 
-from agents import behaviours, paths
-from agents import localization as loc
+from agents import behaviours
 from agents import scenario as scn
 from agents.behaviours.path_follower import RobotBehaviour
 from agents.deployment import auction
@@ -70,7 +69,6 @@ class DeployerBehaviour(RobotBehaviour):
         self.deploy: Deployer = robot.behaviour if isinstance(robot.behaviour, Deployer) else Deployer()
         self.bidder = auction.Bidder(capacity_of(robot.id, s), robot.id, retry=self.deploy.retry)
         self.spawned = 0  # this agent's spawns so far: the next one is "<me>.<spawned + 1>"
-        self.failed_fixes = 0
 
     def _learn(self, received: list[Radio]) -> None:
         for message in received:
@@ -83,39 +81,17 @@ class DeployerBehaviour(RobotBehaviour):
                 if all(math.isfinite(c) for c in (*body.position, variance)) and variance >= 0.0:
                     self.known[message.src] = ((float(body.position[0]), float(body.position[1])), float(variance))
 
-    def _localize(self, tick: int, sense: Sense, transmit: list[tuple[str, Any]],
-                  events: list[tuple[str, dict[str, Any]]]) -> bool:
-        """Predict, ask for unknown beacons, fuse a ToTal fix when due (as ``path_follower``);
-        True if a fix was fused. A fix that fails numerically is skipped and counted."""
-        if sense.odometry is not None:
-            self.ekf.predict(sense.odometry[0], sense.odometry[1], self.scenario.dt)
-        if not self.robot.localize:
-            return False
-        for beacon in self._wanted(tick, sense):
-            transmit.append((beacon, PositionRequest(wanted=[beacon])))
-        if not loc.covariance_trigger(self.ekf.P, self.scenario.localization.trigger):
-            return False
-        try:
-            estimate = self._fix(sense)
-            return estimate is not None and bool(self.ekf.update(estimate.pose, estimate.covariance))
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
-            self.failed_fixes += 1
-            events.append(("localization_failed", {"count": self.failed_fixes, "error": f"{type(exc).__name__}: {exc}"}))
-            return False
-
     def _drive(self, tick: int, pose: np.ndarray, goal: tuple[float, float]) -> tuple[float, float]:
         """Wheel speeds of the go-to-goal controller toward ``goal`` from the estimated ``pose``."""
         p = self.deploy
-        path = scn.WaypointPath(points=(goal,), speed=p.speed, tolerance=p.tolerance, turn_gain=p.turn_gain, max_turn=p.max_turn)
-        command = paths.path_command(msgspec.structs.replace(self.robot, path=path), tick, self.scenario.dt, pose, 0)
-        w_right, w_left = loc.unicycle_to_wheel_speeds(command.v, command.omega, self.robot.wheel_radius, self.robot.axle)
-        return float(w_right), float(w_left)
+        return self.drive_to(tick, pose, goal, scn.WaypointPath(points=(goal,), speed=p.speed, tolerance=p.tolerance,
+                                                                turn_gain=p.turn_gain, max_turn=p.max_turn))
 
     def step(self, tick: int, sim_ns: int, sense: Sense | None, received: list[Radio]) -> lockstep.StepResult:
         self._learn(received)
         transmit: list[tuple[str, Any]] = []
         events: list[tuple[str, dict[str, Any]]] = []
-        updated = self._localize(tick, sense, transmit, events) if sense is not None else False
+        updated = self.localize(tick, sense, transmit, events)
         pose = np.asarray(self.ekf.x, dtype=float).reshape(3)
         here = (float(pose[0]), float(pose[1])) if np.all(np.isfinite(pose)) else None
         sent, happened = self.bidder.step(tick, here, [(m.src, m.body) for m in received])

@@ -12,7 +12,7 @@ speeds for its path (:func:`agents.paths.path_command` on its estimated pose).
 from __future__ import annotations
 
 import math
-from typing import Annotated
+from typing import Annotated, Any
 
 import msgspec
 
@@ -60,6 +60,7 @@ class RobotBehaviour:
         # beacon id -> (tick of the last request naming it, ticks to wait before the next one)
         self.asked: dict[str, tuple[int, int]] = {}
         self.target = 0
+        self.failed_fixes = 0
         odometry_var = np.diag([robot.speed_noise, robot.turn_noise])
         self.ekf = loc.IntermittentEKF(
             np.asarray(robot.pose, dtype=float), INITIAL_VARIANCE * np.eye(3), odometry_var
@@ -96,24 +97,38 @@ class RobotBehaviour:
             return None
         return estimate
 
+    def localize(self, tick: int, sense: Sense | None, transmit: list[tuple[str, Any]],
+                 events: list[tuple[str, dict[str, Any]]]) -> bool:
+        """Predict the EKF with the odometry, ask for the beacons it sees but does not know, and
+        fuse a ToTal fix when the filter's covariance exceeds the trigger; True if a fix was
+        fused. A fix that fails numerically is skipped and counted (``localization_failed``)."""
+        if sense is None:
+            return False
+        if sense.odometry is not None:
+            self.ekf.predict(sense.odometry[0], sense.odometry[1], self.scenario.dt)
+        if not self.robot.localize:
+            return False
+        # One unicast per wanted beacon: the bearing sensor tells beacons apart, and a
+        # unicast reaches only its addressee (a broadcast reaches every agent's process).
+        for beacon in self._wanted(tick, sense):
+            transmit.append((beacon, PositionRequest(wanted=[beacon])))
+        if not loc.covariance_trigger(self.ekf.P, self.scenario.localization.trigger):
+            return False
+        try:
+            estimate = self._fix(sense)
+            return estimate is not None and bool(self.ekf.update(estimate.pose, estimate.covariance))
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+            self.failed_fixes += 1
+            events.append(("localization_failed", {"count": self.failed_fixes, "error": f"{type(exc).__name__}: {exc}"}))
+            return False
+
     def step(self, tick: int, sim_ns: int, sense: Sense | None, received: list[Radio]) -> lockstep.StepResult:
         for message in received:
             if isinstance(message.body, PositionReply):
                 self.known[message.src] = (message.body.position, message.body.variance)
-        transmit = []
-        updated = False
-        if sense is not None:
-            if sense.odometry is not None:
-                self.ekf.predict(sense.odometry[0], sense.odometry[1], self.scenario.dt)
-            if self.robot.localize:
-                # One unicast per wanted beacon: the bearing sensor tells beacons apart, and a
-                # unicast reaches only its addressee (a broadcast reaches every agent's process).
-                for beacon in self._wanted(tick, sense):
-                    transmit.append((beacon, PositionRequest(wanted=[beacon])))
-                if loc.covariance_trigger(self.ekf.P, self.scenario.localization.trigger):
-                    estimate = self._fix(sense)
-                    if estimate is not None:
-                        updated = bool(self.ekf.update(estimate.pose, estimate.covariance))
+        transmit: list[tuple[str, Any]] = []
+        events: list[tuple[str, dict[str, Any]]] = []
+        updated = self.localize(tick, sense, transmit, events)
         pose = np.asarray(self.ekf.x, dtype=float).reshape(3)
         command = paths.path_command(self.robot, tick, self.scenario.dt, pose, self.target)
         self.target = command.target
@@ -123,7 +138,16 @@ class RobotBehaviour:
             self.drops.pop(0)
             spawn.append(lockstep.SpawnRequest(kind="beacon", spec={"variance": self.params.drop_variance}, here=True))
         state = self.state(sim_ns, tick, pose, updated)
-        return lockstep.StepResult(actuation=(float(w_right), float(w_left)), transmit=transmit, state=state, spawn=spawn)
+        return lockstep.StepResult(actuation=(float(w_right), float(w_left)), transmit=transmit, state=state, spawn=spawn,
+                                   events=events)
+
+    def drive_to(self, tick: int, pose: np.ndarray, goal: tuple[float, float], path: scn.WaypointPath) -> tuple[float, float]:
+        """Wheel speeds of the go-to-goal controller (``path``'s speed, tolerance and gains) toward
+        ``goal`` from the estimated ``pose`` (3,)."""
+        path = msgspec.structs.replace(path, points=(goal,))
+        command = paths.path_command(msgspec.structs.replace(self.robot, path=path), tick, self.scenario.dt, pose, 0)
+        w_right, w_left = loc.unicycle_to_wheel_speeds(command.v, command.omega, self.robot.wheel_radius, self.robot.axle)
+        return float(w_right), float(w_left)
 
     def state(self, sim_ns: int, tick: int, pose: np.ndarray, updated: bool) -> State:
         """The robot's ``state/<id>``: its estimated pose ``(3,)``, the filter's covariance, whether it fused a fix."""

@@ -28,18 +28,25 @@ def test_the_cli_runs_this_bench():
     assert BENCHES["coverage"] == "launcher.bench_coverage"
 
 
-def test_swarm_scenario_is_the_shipped_one_with_a_grid_of_perfect_holonomic_robots():
+def test_swarm_scenario_is_the_shipped_one_at_its_robot_density_with_perfect_holonomic_robots():
     s = bench_coverage.swarm_scenario(50, 10.0)
     base = bench_coverage.example("coverage")
+    side = bench_coverage.swarm_side(50)
+    assert side == pytest.approx((50 / 4) ** 0.5)  # the shipped 4 robots per m^2
+    assert s.mission == ((0.0, 0.0), (side, 0.0), (side, side), (0.0, side))
     assert [r.id for r in s.robots] == [f"r{i:02d}" for i in range(1, 51)]
     assert len({r.pose[:2] for r in s.robots}) == 50
-    assert all(0 < r.pose[0] < 1 and 0 < r.pose[1] < 1 for r in s.robots)
+    assert all(0 < r.pose[0] < side and 0 < r.pose[1] < side for r in s.robots)
     assert {r.body for r in s.robots} == {"holonomic"}
     assert {r.behaviour.__struct_config__.tag for r in s.robots} == {"coverage"}
     assert s.coverage.localization == "perfect" and s.coverage.settle == base.coverage.settle
     assert s.radio.range == 0.4 and s.radio.loss == scn.Bernoulli(p=0.2)
-    assert s.duration == 10.0 and s.seed == base.seed and s.beacons == base.beacons
-    assert s.coverage.density == base.coverage.density and s.coverage.strategy == base.coverage.strategy
+    assert s.duration == 10.0 and s.seed == base.seed and s.beacons == ()
+    assert s.coverage.strategy == base.coverage.strategy and s.coverage.grid == bench_coverage.SWARM_GRID
+    assert s.coverage.cells == round(base.coverage.cells * side * side)  # cells per m^2 kept
+    for bump, shipped in zip(s.coverage.density.bumps, base.coverage.density.bumps):
+        assert bump.centre == pytest.approx((shipped.centre[0] * side, shipped.centre[1] * side))
+        assert bump.spread == pytest.approx(shipped.spread * side)
 
 
 def test_library_part(result):
@@ -55,7 +62,7 @@ def test_library_part(result):
 
 def test_swarm_part_over_processes_and_in_one_process(result):
     sw = result["swarm"]
-    assert (sw["robots"], sw["beacons"], sw["duration"], sw["ticks"]) == (10, 4, 2.0, 20)
+    assert (sw["robots"], sw["beacons"], sw["duration"], sw["ticks"]) == (10, 0, 2.0, 20)
     assert sw["localization"] == "perfect" and sw["bodies"] == ["holonomic"] and sw["radio_range"] == 0.4
     assert 0 < sw["stepping_ticks"] < sw["ticks"]  # the shipped settle, cut to a fifth of the run
     runs = [sw["inproc"], sw["processes"]]

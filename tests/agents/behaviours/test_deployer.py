@@ -163,13 +163,13 @@ def test_it_learns_beacons_from_the_designers_announcements():
 
 
 def test_a_failing_fix_is_skipped_and_counted(monkeypatch):
-    from agents.behaviours import deployer
+    from agents.behaviours import deployer, path_follower
     from bus.messages import Bearing, Sense
 
     def broken(*args, **kwargs):
         raise np.linalg.LinAlgError("singular")
 
-    monkeypatch.setattr(deployer.loc, "localize", broken)
+    monkeypatch.setattr(path_follower.loc, "localize", broken)  # the localization deployers share
     robot = robot_behaviour()
     robot.known = {b: ((0.1 * i, 0.2), 1e-4) for i, b in enumerate(("b1", "b2", "b3"), start=1)}
     robot.ekf.P = np.eye(3)  # far above the trigger: a fix is due
