@@ -236,7 +236,8 @@ class CoverageBehaviour(RobotBehaviour):
             events.append(("all_visited", {"t": tick}))
         spawn = self._plan_static(tick, events)
 
-        transmit.append(("*", CoveragePosition(t=tick, position=(float(position[0]), float(position[1])), acks=answers)))
+        if np.all(np.isfinite(position)):  # a robot lost in its numerics says nothing of where it is
+            transmit.append(("*", CoveragePosition(t=tick, position=(float(position[0]), float(position[1])), acks=answers)))
         if self.cover.merge:
             for heard in positions:
                 peer = self.robots[heard.robot]
