@@ -58,11 +58,12 @@ from typing import Any
 import msgspec
 import numpy as np
 
+from agents.scenario.canonical import SCENARIO_ATTACHMENT
 from bus import keys, messages
 from recordings import reader
 
 #: The attachment that holds the run's scenario.
-SCENARIO = "scenario.toml"
+SCENARIO = SCENARIO_ATTACHMENT
 #: The kinds whose messages the section reads.
 KINDS = (keys.TRUTH, keys.EVENT, keys.RADIO, keys.CHANNEL, keys.JOIN)
 #: How many points ``F_timeline`` has (at most).
@@ -569,11 +570,7 @@ class Accumulator:
 def section(path: Path) -> dict[str, Any] | None:
     """The coverage section of the recording at ``path`` (its own pass over the file); ``None``
     when its scenario has no ``[coverage]``."""
-    acc = Accumulator.from_attachments(reader.attachments(path), f"{path}: {SCENARIO}")
-    if acc is None:
-        return None
-    reader.feed(path, KINDS, acc.add)
-    return acc.result()
+    return reader.section(path, Accumulator.from_attachments, KINDS)
 
 
 def _f(value: float | None, spec: str) -> str:

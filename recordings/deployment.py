@@ -37,12 +37,13 @@ from typing import Any
 import msgspec
 import numpy as np
 
+from agents.scenario.canonical import SCENARIO_ATTACHMENT
 from bus import keys, messages
 from agents.deployment.consensus import agreed_value
 from recordings import reader
 
 #: The attachment that holds the run's scenario.
-SCENARIO = "scenario.toml"
+SCENARIO = SCENARIO_ATTACHMENT
 #: How many mismatch descriptions ``verified.mismatches`` keeps.
 MAX_MISMATCHES = 10
 #: The kinds whose messages the section reads.
@@ -447,11 +448,7 @@ def _min_distance(points: list[tuple[float, float]]) -> float | None:
 def section(path: Path) -> dict[str, Any] | None:
     """The deployment section of the recording at ``path`` (its own pass over the file); ``None``
     when its scenario has no ``[deployment]``."""
-    acc = Accumulator.from_attachments(reader.attachments(path), f"{path}: {SCENARIO}")
-    if acc is None:
-        return None
-    reader.feed(path, KINDS, acc.add)
-    return acc.result()
+    return reader.section(path, Accumulator.from_attachments, KINDS)
 
 
 def _f(value: float | None, spec: str) -> str:

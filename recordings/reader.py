@@ -127,6 +127,19 @@ def feed(path: Path, kinds: Iterable[str], take: Callable[[Any], None]) -> None:
             continue
 
 
+def section(path: Path, make: Callable[[dict[str, bytes], str], Any], kinds: Iterable[str]) -> Any:
+    """One inspect section of the recording at ``path`` on its own pass: the accumulator
+    ``make(attachments, source)`` builds (``None``: the section does not apply) fed every message
+    of ``kinds``, and its ``result()``."""
+    from agents.scenario.canonical import SCENARIO_ATTACHMENT
+
+    acc = make(attachments(path), f"{path}: {SCENARIO_ATTACHMENT}")
+    if acc is None:
+        return None
+    feed(path, kinds, acc.add)
+    return acc.result()
+
+
 def metadata(path: Path) -> dict[str, dict[str, str]]:
     """Every metadata record by name (a later record of the same name wins)."""
     with open_recording(path) as reader:

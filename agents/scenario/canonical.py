@@ -62,6 +62,8 @@ def to_toml_bytes(s: Scenario) -> bytes:
 
 
 
+#: The recording's attachment holding the run's canonical scenario TOML.
+SCENARIO_ATTACHMENT = "scenario.toml"
 #: The recording's attachment holding a ``[coverage]`` grid density file's bytes.
 DENSITY_ATTACHMENT = "density.npy"
 
@@ -73,7 +75,7 @@ def attachments(s: Scenario) -> dict[str, bytes]:
 
     from agents.scenario.schema import GridDensity
 
-    out = {"scenario.toml": to_toml_bytes(s)}
+    out = {SCENARIO_ATTACHMENT: to_toml_bytes(s)}
     if s.coverage is not None and isinstance(s.coverage.density, GridDensity):
         out[DENSITY_ATTACHMENT] = Path(s.coverage.density.file).read_bytes()
     return out
