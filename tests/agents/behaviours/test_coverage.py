@@ -281,3 +281,37 @@ velocity = [{speed}, 0.0]
         ends[speed] = np.asarray(recorded[("r1", scn.n_ticks(s))])
     assert np.linalg.norm(ends[0.0] - [0.3, 0.5]) < 0.03
     assert np.linalg.norm(ends[0.01] - [0.7, 0.5]) < 0.1  # the bump is at x = 0.3 + 0.01 * 40
+
+
+def test_a_robot_that_cannot_move_says_so_once_per_episode():
+    """The world holds the robot (its pose never changes) while its step keeps commanding moves:
+    after STALL_TICKS ticks it records ``stalled``, once, and again only after it moved."""
+    from agents.behaviours import coverage as behaviour
+    from agents.coverage.robot import sensing_margin
+    from agents.world import sensors
+    from bus.messages import Sense
+
+    s = scn.loads(FOUR.format(duration=10.0, strategy="F3"))
+    st = cov.setup(s)
+    robot = behaviour.CoverageBehaviour(s.robots[0], s)
+    pose = (0.1, 0.1, 0.0)
+
+    def sense(tick, at):
+        cells = st.grid.cells_within(np.asarray(at[:2]), st.params.sensing.radius + sensing_margin(st.grid))
+        reading = sensors.density_reading(cells, st.density(st.grid.centres[cells], tick * s.dt))
+        return Sense(sim_ns=0, tick=tick, agent="r1", pose=at, readings={"density": reading})
+
+    stalls = []
+    for tick in range(3 * behaviour.STALL_TICKS):
+        result = robot.step(tick, 0, sense(tick, pose), [])
+        assert result.actuation is not None and np.hypot(*result.actuation) > 0  # it keeps trying
+        stalls += [(tick, data) for kind, data in result.events if kind == "stalled"]
+    assert [t for t, _ in stalls] == [behaviour.STALL_TICKS]
+    assert stalls[0][1]["position"] == [0.1, 0.1] and stalls[0][1]["ticks"] == behaviour.STALL_TICKS
+    # it moves (the world lets it), then is held again: a second episode
+    moved = (0.12, 0.11, 0.0)
+    robot.step(100, 0, sense(100, moved), [])
+    again = []
+    for tick in range(101, 101 + behaviour.STALL_TICKS + 2):
+        again += [tick for kind, _ in robot.step(tick, 0, sense(tick, moved), []).events if kind == "stalled"]
+    assert len(again) == 1
