@@ -58,7 +58,8 @@ class MissionSpace:
         whole path is checked, so a thin obstacle between two free points stops it too. Returns
         ``end`` itself (same values) when the segment never leaves Omega; otherwise the point of
         the segment 1e-9 m before the first crossing (never behind ``start``), a point of Omega
-        (:meth:`contains`). A ``start`` outside Omega is returned unchanged.
+        (:meth:`contains`). A ``start`` outside Omega is returned unchanged; one on an edge (where
+        ray casting may say outside, e.g. the top and right sides) moves if the move goes inward.
 
         The segment is cut at every point where it meets an edge (boundary and obstacles
         together, one vectorized (E,) intersection test; collinear overlaps included); between
@@ -68,7 +69,7 @@ class MissionSpace:
         """
         start = np.asarray(start, dtype=float).reshape(2)
         end = np.asarray(end, dtype=float).reshape(2)
-        if not self.contains(start[None, :])[0]:
+        if not self.contains(start[None, :])[0] and not self._on_edge(start):
             return start.copy()
         d = end - start
         length = float(np.hypot(d[0], d[1]))
@@ -114,6 +115,14 @@ class MissionSpace:
             if self.contains(point[None, :])[0]:
                 return point
         return start.copy()
+
+    def _on_edge(self, point: np.ndarray, tolerance: float = 1e-9) -> bool:
+        """Whether ``point`` (2,) lies within ``tolerance`` (m) of an edge of the boundary or an obstacle."""
+        a, b = self._edges
+        e = b - a
+        t = np.clip(np.einsum("ij,ij->i", point - a, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-300), 0.0, 1.0)
+        nearest = a + t[:, None] * e
+        return bool(np.min(np.hypot(*(nearest - point).T)) <= tolerance)
 
     @functools.cached_property
     def _edges(self) -> tuple[np.ndarray, np.ndarray]:

@@ -101,3 +101,16 @@ def test_random_moves_never_enter_an_obstacle_nor_leave_the_mission():
         clipped += 1
         assert not space.contains(along(got, end)).all(), (start, end, got)
     assert 200 < clipped < 1800  # both kinds of moves were exercised
+
+
+@pytest.mark.parametrize("start, inward, outward", [
+    ((1.0, 0.5), (0.9, 0.5), (1.1, 0.5)),  # right side: ray casting calls it outside
+    ((0.5, 1.0), (0.5, 0.9), (0.5, 1.2)),  # top side
+    ((1.0, 1.0), (0.9, 0.9), (1.1, 1.0)),  # top-right corner
+])
+def test_a_start_on_any_side_moves_inward_and_is_stopped_outward(start, inward, outward):
+    """A robot standing on the mission's edge (a valid scenario start) is never frozen there."""
+    space = MissionSpace.unit_square()
+    start = np.array(start)
+    assert np.array_equal(space.travel(start, np.array(inward)), np.array(inward))
+    assert np.array_equal(space.travel(start, np.array(outward)), start)
