@@ -315,3 +315,34 @@ def test_a_robot_that_cannot_move_says_so_once_per_episode():
     for tick in range(101, 101 + behaviour.STALL_TICKS + 2):
         again += [tick for kind, _ in robot.step(tick, 0, sense(tick, moved), []).events if kind == "stalled"]
     assert len(again) == 1
+
+
+def test_a_robot_s_own_strategy_overrides_the_table_s(tmp_path):
+    """r1 says ``strategy = "gradient"`` in its behaviour: it climbs to a maximum and stops, while
+    r2 (the table's F3) explores cell after cell. Out of radio range of each other."""
+    text = """
+name = "own_strategy"
+seed = 3
+dt = 0.1
+duration = 20.0
+[[robots]]
+id = "r1"
+pose = [0.1, 0.1, 0.0]
+behaviour = {kind = "coverage", strategy = "gradient"}
+[[robots]]
+id = "r2"
+pose = [0.9, 0.9, 0.0]
+[radio]
+range = 0.05
+[coverage]
+localization = "perfect"
+strategy = "F3"
+"""
+    s = scn.loads(text)
+    assert s.robots[0].behaviour.strategy == "gradient" and s.robots[1].behaviour.strategy is None
+    path = run(s, tmp_path)
+    recorded = truths(path)
+    end = scn.n_ticks(s)
+    assert np.linalg.norm(np.asarray(recorded[("r1", end)]) - np.asarray(recorded[("r1", end - 20)])) < 2e-3
+    cells = {r: {e.data["cell"] for e in events(path, "visit") if e.agent == r} for r in ("r1", "r2")}
+    assert len(cells["r1"]) <= 3 and len(cells["r2"]) >= 10
