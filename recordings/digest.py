@@ -17,6 +17,7 @@ from typing import Any
 
 import msgspec
 
+from bus import keys
 from bus.codec import VOLATILE_FIELDS
 from recordings import reader
 
@@ -24,6 +25,8 @@ from recordings import reader
 STABLE_METADATA = ("scenario", "seed")
 
 _MALFORMED = b"malformed:"
+#: Key kinds the world may publish twice, verbatim (its rows and readings).
+RESENT = frozenset({keys.LINKS, keys.SENSE})
 
 
 def _strip(value: Any) -> Any:
@@ -53,6 +56,9 @@ def digest_of(messages: Iterable[tuple[int, str, bytes]], run_metadata: dict[str
               attachments: dict[str, bytes] | None = None) -> str:
     """Hex SHA-256 of ``(sim_ns, key, payload)`` triples in canonical order plus metadata."""
     entries = sorted((sim_ns, relative_key(key), canonical_payload(data)) for sim_ns, key, data in messages)
+    # The world's resend of a row or reading that went unanswered (agents.world.clock.RESEND_S)
+    # is the same message again: a verbatim repeat of those counts once (any other repeat counts).
+    entries = [e for i, e in enumerate(entries) if not (i and e == entries[i - 1] and e[1].split("/", 1)[0] in RESENT)]
     sha = hashlib.sha256()
     for sim_ns, key, payload in entries:
         sha.update(f"{sim_ns}\t{key}\t{len(payload)}\t".encode())

@@ -41,6 +41,11 @@ HELLO_S = 120.0
 #: end reaches the world on another path than the ``Done`` sample and can overtake it (seen under
 #: CPU load), so a vanished token alone is not yet a crash.
 VANISH_GRACE_S = 5.0
+#: Wall seconds an expected agent may stay silent before the world publishes its row and its
+#: reading of the tick again (the same bytes: the agent takes a tick once, the digest counts a
+#: verbatim repeat once). A put on a key new to the world can be lost: seen once in CI, a joined
+#: beacon's first ``links`` row reached no one, not even the recorder, and the run stalled.
+RESEND_S = 5.0
 
 
 class Clock:
@@ -78,6 +83,8 @@ class Clock:
         self.vanished_at: dict[str, float] = {}
         self.phase = "hello"  # "hello" -> "done" -> ("hello" | "over")
         self.since = 0.0  # wall time the current wait began
+        self.resent_at = 0.0  # wall time the rows and readings of this tick were last (re)published
+        self.announced: dict[str, list[tuple[str, msgspec.Struct]]] = {}  # agent -> what it got this tick
         self.over = False
         # [deployment]: beacons that may still join, and whether the run ends once nothing can happen
         self.budget = s.deployment.budget if s.deployment is not None else None
@@ -149,7 +156,7 @@ class Clock:
                 # The wait for Dones starts once the tick is out: publishing thousands of rows
                 # under congestion control BLOCK can itself take seconds.
                 now = self.now()
-                self.phase, self.since = "done", now
+                self.phase, self.since, self.resent_at = "done", now, now
             else:
                 if self.gone:
                     self._crashes(now)
@@ -157,6 +164,9 @@ class Clock:
                     for agent in sorted(self.outstanding):
                         self._drop(agent)
                         self._control("stalled", agent, f"no done for tick {self.tick} within {self.stall_s} s")
+                if self.outstanding and now - self.resent_at > RESEND_S:
+                    self._resend()
+                    self.resent_at = now
                 if self.outstanding:
                     break
                 self._finish()
@@ -164,6 +174,12 @@ class Clock:
                 self.since = now
             progressed = True
         return progressed
+
+    def _resend(self) -> None:
+        """Publish again the row and reading of every agent whose Done is still missing (see :data:`RESEND_S`)."""
+        for agent in sorted(self.outstanding):
+            for kind, message in self.announced.get(agent, ()):
+                self.t.publish(kind, agent, message)
 
     def _crashes(self, now: float) -> None:
         for agent in sorted(self.gone):
@@ -211,11 +227,14 @@ class Clock:
         # An agent without sensors is woken by its row, so it gets one even with nothing to decide.
         wanted = {a: pending.get(a, []) for a in expected if a not in sensed_set or pending.get(a)}
         rows = w.link_rows(wanted, sim_ns, final)
+        self.announced = {}
         for receiver, row in rows.items():
             self.t.publish(keys.LINKS, receiver, row)
+            self.announced.setdefault(receiver, []).append((keys.LINKS, row))
         for message in w.sense(sim_ns, sensed):
             message = msgspec.structs.replace(message, row=message.agent in rows, final=final)
             self.t.publish(keys.SENSE, message.agent, message)
+            self.announced.setdefault(message.agent, []).append((keys.SENSE, message))
         for message in w.truth(sim_ns, self.joined):
             self.t.publish(keys.TRUTH, message.id, message)
         self.joined = set()

@@ -57,3 +57,11 @@ def test_wall_ns_inside_a_payload_and_duplicates():
     assert digest_of(one * 2) != digest_of(one)
     # a malformed payload is hashed as it is
     assert digest_of([(0, "k", b"\xff")]) != digest_of([(0, "k", b"\xfe")])
+
+
+def test_a_verbatim_resend_of_a_row_or_reading_counts_once():
+    """The world publishes an unanswered row or reading again (clock.RESEND_S): same content."""
+    row = [(5, "swarm/r/links/a", b'{"sim_ns":5,"tick":0,"agent":"a","messages":[],"links":{}}')]
+    sense = [(5, "swarm/r/sense/a", b'{"sim_ns":5,"tick":0,"agent":"a"}')]
+    assert digest_of(row * 2) == digest_of(row) and digest_of(sense * 3) == digest_of(sense)
+    assert digest_of(row + sense) != digest_of(row)

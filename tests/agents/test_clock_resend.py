@@ -1,0 +1,53 @@
+"""The world's lockstep clock publishes an unanswered tick's rows and readings again, verbatim."""
+
+from __future__ import annotations
+
+from agents import scenario as scn
+from agents.world import clock as clock_module
+from agents.world.clock import Clock
+from bus import keys
+from bus.codec import decode
+from bus.messages import Hello
+from launcher.scenarios import demo
+
+
+class Recorder:
+    """A transport that keeps what is published (and decodes like the real ones)."""
+
+    run = "test"
+
+    def __init__(self) -> None:
+        self.published: list[tuple[str, str | None, object]] = []
+
+    def publish(self, kind, name, message):
+        self.published.append((kind, name, message))
+
+    def subscribe(self, *args, **kwargs):
+        pass
+
+    def declare_alive(self, *args, **kwargs):
+        pass
+
+    def decode(self, payload, message_type, key="?"):
+        return decode(payload, message_type)
+
+
+def test_an_agent_silent_for_resend_s_gets_its_row_and_reading_again():
+    s = scn.with_behaviours(demo())
+    wall = [0.0]
+    t = Recorder()
+    c = Clock(s, t, now=lambda: wall[0])
+    c.start()
+    for agent in scn.agent_ids(s):
+        c.take(keys.key(t.run, keys.HELLO, agent), b"{}")
+    c.poll()  # tick 0 is out: every agent expected
+    first = [(k, n, m) for k, n, m in t.published if k in (keys.SENSE, keys.LINKS)]
+    assert first and c.outstanding
+    wall[0] = clock_module.RESEND_S / 2
+    c.poll()
+    assert [(k, n, m) for k, n, m in t.published if k in (keys.SENSE, keys.LINKS)] == first  # not yet
+    wall[0] = clock_module.RESEND_S + 0.1
+    c.poll()
+    again = [(k, n, m) for k, n, m in t.published if k in (keys.SENSE, keys.LINKS)][len(first):]
+    assert sorted(again, key=repr) == sorted(first, key=repr)  # the same messages, once more
+    assert all(m1 is m2 for (_, _, m1), (_, _, m2) in zip(sorted(again, key=repr), sorted(first, key=repr)))
