@@ -196,13 +196,15 @@ def step_cost(n: int, iterations: int, radio_range: float = SWARM_RANGE) -> dict
     return out
 
 
-def library_all_visited(s: scn.Scenario, merge: bool) -> dict[str, Any]:
-    """``simulate`` on scenario ``s``'s setup and starts for its ticks: when every cell was visited."""
-    st, context, density = _library_world(s)
+def library_all_visited(s: scn.Scenario) -> dict[str, Any]:
+    """The library's run of scenario ``s`` (:func:`agents.scenario.coverage.library_run`: its setup,
+    starts, merge flag and radio range) for its ticks: when every cell was visited."""
+    from agents.scenario.coverage import library_run, setup
+
+    st = setup(s)
     ticks = scn.n_ticks(s)
     t0 = time.perf_counter()
-    r = simulate([robot.pose[:2] for robot in s.robots], context, density, ticks,
-                 radio_range=s.radio.range, merge=merge, dt=s.dt)
+    r = library_run(s)
     wall = time.perf_counter() - t0
     # every reachable cell must be visited (all of them in a convex mission); the others never count
     reachable = st.reachable
@@ -302,7 +304,7 @@ def merging(quick: bool, progress: _Progress) -> dict[str, Any]:
                     **({"coverage_error": run["coverage_error"]} if "coverage_error" in run else {}),
                 }
                 progress.note(f"library: seed {seed}, merge = {str(merge).lower()}")
-                lib = library_all_visited(s, merge)
+                lib = library_all_visited(s)  # s carries the merge flag
                 row[f"library_{key}"] = {**lib, "never": lib["all_visited_at"] is None,
                                          "counted_s": s.duration if lib["all_visited_at"] is None else lib["all_visited_at"]}
             ok = "error" not in row["merge"] and "error" not in row["no_merge"]

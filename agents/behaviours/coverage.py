@@ -82,7 +82,8 @@ class CoverageBehaviour(RobotBehaviour):
         self.own: CoverageRobot = robot.behaviour if isinstance(robot.behaviour, CoverageRobot) else CoverageRobot()
         self.setup = cov.setup(s)
         self.robots = self.setup.robots
-        self.me = self.robots.index(robot.id)
+        self.map_id = {r: i for i, r in enumerate(self.robots)}  # agent id -> map id (its writer index)
+        self.me = self.map_id[robot.id]
         self.context = self.setup.context(self.own.strategy or c.strategy)
         self.perfect = c.localization == "perfect"
         self.memory = self.setup.params.exploration.memory
@@ -106,10 +107,10 @@ class CoverageBehaviour(RobotBehaviour):
         deltas, acks, sensors = [], [], []
         for message in received:
             body, src = message.body, message.src
-            if isinstance(body, CoveragePosition) and src in self.robots and src != self.robot.id:
-                latest[src] = PositionMessage(self.robots.index(src), body.t, np.asarray(body.position, dtype=float))
+            if isinstance(body, CoveragePosition) and src in self.map_id and src != self.robot.id:
+                latest[src] = PositionMessage(self.map_id[src], body.t, np.asarray(body.position, dtype=float))
                 acks += [(src, ack) for ack in body.acks if ack.to == self.robot.id]
-            elif isinstance(body, MapDelta) and src in self.robots and src != self.robot.id:
+            elif isinstance(body, MapDelta) and src in self.map_id and src != self.robot.id:
                 deltas.append((src, body))
             elif isinstance(body, StaticSensorHello):
                 sensors.append(body)
