@@ -45,6 +45,12 @@ JOIN = "join"
 LEAVE = "leave"
 EVENT = "event"
 
+#: Who publishes which ``control/<verb>``: the ACL lets no one else.
+CONTROL_VERBS = {
+    "launcher": ("stop", "exited"),
+    "world": ("end", "crashed", "stalled", "refused", "quiet", "rejected"),
+}
+
 _VALID = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
 
 

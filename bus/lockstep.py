@@ -228,11 +228,13 @@ class AgentCore:
         t = self.transport
         if key == self._sense_key:
             s = t.decode(payload, Sense, key)
-            if s is not None and s.tick >= self.tick:
+            if s is not None and s.agent != self.me:
+                self._reject(key, f"a reading for {s.agent!r}")
+            elif s is not None and s.tick >= self.tick and self._first(self.senses, s.tick, s, key):
                 self.senses[s.tick] = s
         elif key == self._links_key:
             row = t.decode(payload, Links, key)
-            if row is not None and row.tick >= self.tick:
+            if row is not None and row.tick >= self.tick and self._first(self.rows, row.tick, row, key):
                 self.rows[row.tick] = row
                 for k, p in t.fetch_radio(row.messages):
                     self.take(k, p)
@@ -242,8 +244,24 @@ class AgentCore:
             self.finished = self.final_done
         else:
             message = t.decode(payload, Radio, key)
-            if message is not None:
+            if message is not None and key != _radio_key(t.run, message):
+                self._reject(key, f"a transmission of {message.src!r} to {message.dst!r}")
+            elif message is not None:
                 self.inbox.add(message)
+
+    def _first(self, held: dict[int, Any], tick: int, message: Any, key: str) -> bool:
+        """Whether ``message`` for ``tick`` is new: a verbatim repeat (the world's resend) is
+        dropped quietly, a different second one rejected (one tick has one reading, one row)."""
+        if tick not in held:
+            return True
+        if held[tick] != message:
+            self._reject(key, f"a second, different message for tick {tick}")
+        return False
+
+    def _reject(self, key: str, why: str) -> None:
+        """Drop a message impossible for the protocol (counted with the malformed ones, logged)."""
+        self.transport.malformed += 1
+        print(f"[{self.me}] rejected a message on {key}: {why}", file=sys.stderr, flush=True)
 
     # ------------------------------------------------------------------ ticks
 
@@ -336,6 +354,14 @@ class AgentCore:
 
 class _Stop(Exception):
     pass
+
+
+def _radio_key(run: str, message: Radio) -> str | None:
+    """The key ``message`` must arrive on (None when its ids are not key chunks at all)."""
+    try:
+        return keys.radio(run, message.src, message.dst)
+    except ValueError:
+        return None
 
 
 def install_stop_signals(flag: threading.Event) -> None:

@@ -20,8 +20,11 @@ import msgspec
 import zenoh
 
 from bus import codec, keys
+from bus.access import Link, dictionary_file, endpoint_of
 from bus.transport import decode_counted
 
+#: Wall ms a client keeps trying to reach its router (it may still be coming up).
+CONNECT_TIMEOUT_MS = 30000
 #: Liveliness lease (ms): a hung process's token disappears after about this long. A killed one's
 #: goes at once (its TCP link closes); a shorter lease made CPU-starved processes look dead
 #: while hundreds of agents started on 2 cores.
@@ -40,8 +43,14 @@ def endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
-def config(*, mode: str, listen: str | None = None, connect: str | None = None) -> zenoh.Config:
-    """A Zenoh config: ``mode`` ``"router"`` or ``"client"``, scouting off, explicit endpoints."""
+def config(*, mode: str, listen: str | None = None, connect: str | Link | None = None,
+           access: dict | None = None) -> zenoh.Config:
+    """A Zenoh config: ``mode`` ``"router"`` or ``"client"``, scouting off, explicit endpoints.
+
+    ``connect`` as a :class:`bus.access.Link` also authenticates as its user; ``access`` (a
+    router's: :meth:`bus.access.Access.router_settings` with its ``dictionary`` already a file
+    path) makes the router require authentication and enforce the run's ACL.
+    """
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
@@ -62,9 +71,17 @@ def config(*, mode: str, listen: str | None = None, connect: str | None = None) 
     else:
         conf.insert_json5("listen/endpoints", "[]")
     if connect is not None:
-        conf.insert_json5("connect/endpoints", json.dumps([connect]))
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint_of(connect)]))
         # Keep trying while the router comes up instead of failing at once.
-        conf.insert_json5("connect/timeout_ms", "30000")
+        conf.insert_json5("connect/timeout_ms", str(CONNECT_TIMEOUT_MS))
+        if isinstance(connect, Link) and connect.user:
+            conf.insert_json5("transport/auth/usrpwd/user", json.dumps(connect.user))
+            conf.insert_json5("transport/auth/usrpwd/password", json.dumps(connect.password))
+    if access is not None:
+        conf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(access["dictionary"]))
+        conf.insert_json5("access_control", json.dumps(access["acl"]))
+        if access.get("zid"):
+            conf.insert_json5("id", json.dumps(access["zid"]))
     if mode == "router":
         # A run may start hundreds of clients in a burst.
         conf.insert_json5("transport/unicast/accept_pending", "1000")
@@ -72,26 +89,38 @@ def config(*, mode: str, listen: str | None = None, connect: str | None = None) 
     return conf
 
 
+def open_router(listen: str, connect: str | Link | None = None, access: dict | None = None) -> zenoh.Session:
+    """Open a router session listening on ``listen``; with ``access`` (a run's
+    :meth:`bus.access.Access.router_settings`) it authenticates every client and enforces the ACL.
+    The dictionary is on disk only while the router opens."""
+    if access is None:
+        return zenoh.open(config(mode="router", listen=listen, connect=connect))
+    with dictionary_file(access["dictionary"]) as path:
+        return zenoh.open(config(mode="router", listen=listen, connect=connect, access={**access, "dictionary": path}))
+
+
 @contextlib.contextmanager
-def router(port: int | None = None, connect: str | None = None) -> Iterator[str]:
+def router(port: int | None = None, connect: str | Link | None = None, access: dict | None = None) -> Iterator[str]:
     """Run a Zenoh router on 127.0.0.1 for the duration of the block; yields its endpoint.
 
-    ``connect``: another router's endpoint to link to (Zenoh then routes between the two).
+    ``connect``: another router's endpoint to link to (Zenoh then routes between the two);
+    ``access``: see :func:`open_router`.
     """
     where = endpoint(port if port is not None else free_port())
-    session = zenoh.open(config(mode="router", listen=where, connect=connect))
+    session = open_router(where, connect, access)
     try:
         yield where
     finally:
         session.close()
 
 
-def serve_router(listen: str, connect: str, run: str, process: str) -> None:
+def serve_router(listen: str, connect: str | Link, run: str, process: str, access: dict | None = None) -> None:
     """Body of a router process: listen on ``listen``, link to the router at ``connect``, declare
     ``swarm/<run>/alive/<process>`` once linked (the launcher waits for it), run until SIGTERM."""
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    session = zenoh.open(config(mode="router", listen=listen, connect=connect))
+    # Not the main router: it knows the main one by its id, it does not take that id.
+    session = open_router(listen, connect, None if access is None else {**access, "zid": None})
     try:
         token = session.liveliness().declare_token(keys.key(run, keys.ALIVE, process))
         while not stop.wait(0.5):
@@ -103,7 +132,7 @@ def serve_router(listen: str, connect: str, run: str, process: str) -> None:
 
 
 @contextlib.contextmanager
-def client(connect: str) -> Iterator[zenoh.Session]:
+def client(connect: str | Link) -> Iterator[zenoh.Session]:
     """A client session connected to the router at ``connect``; closed at the end of the block."""
     session = zenoh.open(config(mode="client", connect=connect))
     try:

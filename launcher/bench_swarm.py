@@ -82,13 +82,14 @@ def _sample_memory(result: dict[str, Any], pids: dict[str, int], agent_ids: set[
 
 
 def run(quick: bool = False, agents: int = 100, routers: int | None = None, inproc: bool = False,
-        duration: float | None = None) -> dict[str, Any]:
+        duration: float | None = None, access: bool = True) -> dict[str, Any]:
     """Run the swarm benchmark; ``quick``: 12 agents, 2 simulated seconds, short recorder check.
 
     ``routers``: Zenoh routers for the run (``runner.execute``'s default when None). ``inproc``:
     also run the same scenario in one process (:mod:`launcher.inproc`) first and report its RTF
     and whether both recordings have the same digest. ``duration``: simulated seconds
-    (default 30, 2 with ``quick``)."""
+    (default 30, 2 with ``quick``). ``access``: then run it once more with the router's
+    authentication and ACL off (:mod:`bus.access`), to set the cost of access control beside it."""
     from launcher import runner
 
     if quick:
@@ -122,6 +123,11 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
             stopped=outcome.stopped,
             failures=len(outcome.failures),
         )
+        if access:
+            # The same run without authentication and ACL: what access control costs.
+            open_run = runner.execute(s, Path(tmp) / "open.mcap", routers=routers, secure=False)
+            result["open"] = {"rtf": open_run.rtf, "wall_s": open_run.wall_s, "alive_s": open_run.alive_s, "stopped": open_run.stopped}
+            result["access_rtf_ratio"] = outcome.rtf / open_run.rtf if open_run.rtf > 0 else float("nan")
         if inproc:
             from recordings.digest import digest
 
@@ -166,6 +172,10 @@ def format_table(result: dict[str, Any]) -> str:
         ("real-time factor", fmt(result.get("rtf")) + "   target >= 1 at 300"),
         ("run ended", f"{result.get('stopped')}, {result.get('failures')} failed processes"),
     ]
+    opened = result.get("open")
+    if isinstance(opened, dict):
+        rows.append(("without authentication and ACL: real-time factor",
+                     f"{fmt(opened.get('rtf'))}   (with them {fmt(result.get('access_rtf_ratio'))}x that, target >= 0.95)"))
     one = result.get("inproc")
     if isinstance(one, dict):
         rows.append(("in one process: real-time factor", f"{fmt(one.get('rtf'))}   ({fmt(one.get('rtf', 0) / result['rtf'] if result.get('rtf') else None)}x the processes')"))

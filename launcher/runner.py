@@ -15,7 +15,9 @@ from __future__ import annotations
 import contextlib
 import os
 import queue
+import secrets
 import signal
+import tempfile
 import sys
 import threading
 import time
@@ -61,7 +63,7 @@ class RunResult(msgspec.Struct):
     wall_s: float
     sim_s: float
     rtf: float
-    stopped: str  # "completed", "signal", "world failed"
+    stopped: str  # "completed", "signal", "world failed", "recorder failed"
     failures: list[tuple[str, int]]
     pids: dict[str, int]
     #: Wall seconds of each start-up phase: routers, recorder, world, agents (their sum is ``alive_s``).
@@ -72,11 +74,44 @@ class RunResult(msgspec.Struct):
     joined: int = 0
     #: ``"processes"`` (one OS process per agent) or ``"inproc"`` (one process for the run).
     transport: str = "processes"
+    #: Agents the world gave up on: ``(agent, "crashed: ..." / "stalled: ...")``.
+    dropped: list[tuple[str, str]] = []
+    #: Messages the world rejected as impossible for the protocol (dropped, the run went on).
+    rejected: int = 0
+    #: Whether the recorder finished a complete file (every process's Stats and every counted message).
+    recording_complete: bool = True
+    #: Why the recording is not complete (empty when it is).
+    recording_problem: str = ""
+    #: Whether the run's router authenticated every client and enforced the ACL.
+    access_control: bool = False
+
+    def problems(self) -> list[str]:
+        """Everything that went wrong, one line each (the exit code is nonzero when any)."""
+        out = [f"{name} exited abnormally ({code})" for name, code in self.failures]
+        out += [f"{agent} was dropped: {why}" for agent, why in self.dropped]
+        if self.stopped not in ("completed", "signal"):
+            out.append(f"the run ended early: {self.stopped}")
+        if not self.recording_complete:
+            out.append(f"the recording is incomplete: {self.recording_problem}")
+        return out
 
 
-def run_id(s: scn.Scenario) -> str:
-    """The run's key chunk: a function of the scenario and seed only (it is part of the digest)."""
-    return keys.check_name(f"{s.name}-s{s.seed}", "run id")
+def run_id(s: scn.Scenario, nonce: str = "") -> str:
+    """The run's key chunk: scenario, seed and a nonce, so that two runs of one scenario on one
+    router never share a key (the digest leaves the run id out: recordings.digest)."""
+    return keys.check_name(f"{s.name}-s{s.seed}" + (f"-{nonce}" if nonce else ""), "run id")
+
+
+def new_nonce() -> str:
+    """A fresh run nonce (8 hex digits)."""
+    return secrets.token_hex(4)
+
+
+def credentials_path(run: str) -> Path:
+    """Where ``swarm run`` writes the observer's Zenoh client config for run ``run`` (private
+    directory, user-only file, removed when the run ends)."""
+    base = os.environ.get("XDG_RUNTIME_DIR") or tempfile.gettempdir()
+    return Path(base) / f"beaconswarm-{os.getuid()}" / f"{run}.json5"
 
 
 def default_out(s: scn.Scenario) -> Path:
@@ -93,14 +128,20 @@ def _recorder_target() -> str | None:
 
 
 @contextlib.contextmanager
-def _router(connect: str | None) -> Iterator[str]:
+def _router(connect: str | None, settings: dict | None) -> Iterator[str]:
     from bus import session
 
     if connect is not None:
         yield connect
     else:
-        with session.router() as endpoint:
+        with session.router(access=settings) as endpoint:
             yield endpoint
+
+
+def key_space_in_use(zs: Any, run: str) -> list[str]:
+    """Processes already alive under ``swarm/<run>/`` on this router (a run must not share its keys)."""
+    replies = zs.liveliness().get(keys.wildcard(run, keys.ALIVE), timeout=1.0)
+    return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
 
 
 def metadata(s: scn.Scenario, run: str) -> dict[str, str]:
@@ -153,14 +194,23 @@ def execute(
     stall_s: float | None = None,
     on_started: Callable[[dict[str, int]], None] | None = None,
     routers: int | None = None,
+    nonce: str | None = None,
+    secure: bool = True,
 ) -> RunResult:
     """Run scenario ``s`` to completion (or until SIGINT/SIGTERM), recording to ``out``.
 
     ``routers``: how many routers the launcher runs (default :data:`DEFAULT_ROUTERS`); ignored with
     ``connect`` (an external router serves everyone). Which router a process uses is only its
     ``connect`` endpoint: it never enters a computation.
+
+    ``nonce``: the run id's nonce (default: a fresh one). ``secure``: the launcher's routers
+    authenticate every process with its own credentials and enforce the run's ACL
+    (:mod:`bus.access`); an external router (``connect``) applies its own rules.
+    Raises :class:`launcher.errors.UsageError` if the run's key space is already in use there.
     """
+    from bus import access as acl
     from bus import messages, session
+    from launcher.errors import UsageError
     from launcher.supervisor import Supervisor, context
 
     s = scn.with_behaviours(s)
@@ -168,7 +218,7 @@ def execute(
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.is_file():
         out.unlink()  # --out names the file to write; a previous recording there is replaced
-    run = run_id(s)
+    run = run_id(s, new_nonce() if nonce is None else nonce)
     recorder = _recorder_target()
     if recorder is None:
         print("swarm: warning: recordings.recorder is not available; running without a recording", file=sys.stderr)
@@ -187,8 +237,31 @@ def execute(
     n_routers = 1 if connect is not None else (routers if routers is not None else DEFAULT_ROUTERS)
     if n_routers < 1:
         raise ValueError(f"routers: {n_routers} is not a positive count")
+    extra = [f"router{k}" for k in range(1, n_routers)]
+    # Identities for agents joining at run time: enough for a [deployment] budget's beacons.
+    joiners = max(acl.JOINERS, s.deployment.budget if s.deployment is not None else 0)
+    access = acl.Access(run, agents, routers=extra, joiners=joiners) if secure and connect is None else None
+    settings = access.router_settings() if access is not None else None
 
-    with _Signals() as signals, _router(connect) as endpoint, session.client(endpoint) as zs:
+    def link(where: str, process: str) -> str | acl.Link:
+        return access.link(where, process) if access is not None else where
+
+    controls: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    dropped: list[tuple[str, str]] = []
+    rejected = 0
+    with contextlib.ExitStack() as stack:
+        signals = stack.enter_context(_Signals())
+        endpoint = stack.enter_context(_router(connect, settings))
+        zs = stack.enter_context(session.client(link(endpoint, acl.LAUNCHER)))
+        if key_space_in_use(zs, run):
+            raise UsageError(f"run id {run!r}: the key space {keys.prefix(run)}/ is in use on {endpoint} (another run is alive there)")
+        if access is not None:
+            creds = acl.write_private(credentials_path(run), access.observer_config(endpoint))
+            stack.callback(creds.unlink, missing_ok=True)
+            print(f"swarm: router {endpoint} (authentication and access control on); "
+                  f"observer config: {creds}", file=sys.stderr, flush=True)
+        elif connect is not None:
+            print(f"swarm: router {endpoint} is not this run's: its own access rules apply", file=sys.stderr, flush=True)
         bus = session.Bus(zs, run, "launcher")
         alive: set[str] = set()
         lock = threading.Lock()
@@ -202,6 +275,21 @@ def execute(
         bus.subscribe(bus.key(keys.CLOCK), lambda k, p: ticks.put(p))
         joins: queue.SimpleQueue[bytes] = queue.SimpleQueue()
         bus.subscribe(keys.wildcard(run, keys.JOIN), lambda k, p: joins.put(p))
+        bus.subscribe(keys.wildcard(run, keys.CONTROL), lambda k, p: controls.put(p))
+
+        def note_controls() -> None:
+            nonlocal rejected
+            while True:
+                try:
+                    c = bus.decode(controls.get_nowait(), messages.Control, "control")
+                except queue.Empty:
+                    return
+                if c is None:
+                    continue
+                if c.verb in ("crashed", "stalled"):
+                    dropped.append((c.process, f"{c.verb}: {c.detail}"))
+                elif c.verb == "rejected":
+                    rejected += 1
 
         def await_alive(names: list[str], timeout: float = START_TIMEOUT_S) -> list[str]:
             deadline = time.monotonic() + timeout
@@ -219,10 +307,10 @@ def execute(
         try:
             # More routers, each linked to the launcher's; agent i connects to endpoints[i % n].
             endpoints = [endpoint]
-            extra = [f"router{k}" for k in range(1, n_routers)]
             for name in extra:
                 where = session.endpoint(session.free_port())
-                supervisor.start(name, "bus.session.serve_router", listen=where, connect=endpoint, run=run, process=name)
+                supervisor.start(name, "bus.session.serve_router", listen=where, connect=link(endpoint, name), run=run,
+                                 process=name, access=settings)
                 endpoints.append(where)
             if await_alive(extra):
                 raise RuntimeError(f"routers did not come up: {', '.join(await_alive(extra, 0.0))}")
@@ -232,7 +320,7 @@ def execute(
                     "recorder",
                     recorder,
                     death_signal=signal.SIGTERM,
-                    connect=endpoint,
+                    connect=link(endpoint, acl.RECORDER),
                     run=run,
                     path=out,
                     metadata=metadata(s, run),
@@ -242,7 +330,7 @@ def execute(
                     raise RuntimeError("the recorder did not come up (no alive/recorder token)")
             # Announced once the recorder listens, like everything the run publishes.
             bus.publish(keys.HELLO, "launcher", messages.Hello(sim_ns=0, id="launcher", kind="launcher", pid=os.getpid()))
-            world_kwargs: dict[str, Any] = dict(connect=endpoint, run=run, s=s, realtime=realtime)
+            world_kwargs: dict[str, Any] = dict(connect=link(endpoint, acl.WORLD), run=run, s=s, realtime=realtime)
             if stall_s is not None:
                 world_kwargs["stall_s"] = stall_s
             phases["recorder"] = time.monotonic() - t0 - phases["routers"]
@@ -262,7 +350,7 @@ def execute(
                     break
                 for _ in range(min(len(pending), BATCH - (len(started) - up))):
                     agent = pending.pop(0)
-                    supervisor.start(agent, AGENT_TARGET, connect=router_of[agent], run=run, s=s, agent=agent)
+                    supervisor.start(agent, AGENT_TARGET, connect=link(router_of[agent], agent), run=run, s=s, agent=agent)
                     started.append(agent)
                 time.sleep(0.005)
             with lock:
@@ -287,7 +375,12 @@ def execute(
                     if join is not None and join.id not in supervisor.processes:
                         # The world waits for its hello before the tick it joins at.
                         where = endpoints[len(agents) % len(endpoints)]
-                        supervisor.start(join.id, AGENT_TARGET, connect=where, run=run, s=s, agent=join.id, join=join)
+                        try:
+                            joiner = access.joiner(where) if access is not None else where
+                        except RuntimeError as exc:  # the pool is spent: the world drops it as never saying hello
+                            print(f"swarm: {join.id} cannot join: {exc}", file=sys.stderr, flush=True)
+                            continue
+                        supervisor.start(join.id, AGENT_TARGET, connect=joiner, run=run, s=s, agent=join.id, join=join)
                         agents.append(join.id)
                 try:
                     payload = ticks.get(timeout=0.1)
@@ -307,8 +400,14 @@ def execute(
                         payload = None
                 for name, code in supervisor.failures():
                     _report_failure(bus, name, code)
+                note_controls()
                 if signals.flag.is_set():
                     stopped = "signal"
+                    break
+                if "recorder" in supervisor.processes and supervisor.processes["recorder"].exitcode is not None:
+                    # Nothing is recorded any more: going on would only produce an unrecorded run.
+                    print("swarm: the recorder died; stopping the run", file=sys.stderr, flush=True)
+                    stopped = "recorder failed"
                     break
                 if supervisor.processes["world"].exitcode is not None:
                     if supervisor.processes["world"].exitcode != 0:
@@ -334,6 +433,7 @@ def execute(
             supervisor.terminate(agents + ["world"])
             for name, code in supervisor.failures():
                 _report_failure(bus, name, code)
+            note_controls()
         finally:
             if "world" in supervisor.processes:
                 supervisor.terminate(agents + ["world"])
@@ -343,6 +443,7 @@ def execute(
             supervisor.shutdown()
             bus.close()
 
+    complete, problem = recording_state(out) if recorder is not None else (False, "no recorder")
     sim_s = max(completed, 0) * s.dt
     return RunResult(
         path=str(out),
@@ -360,7 +461,30 @@ def execute(
         pids={name: p.pid or 0 for name, p in supervisor.processes.items()},
         startup=phases,
         routers=n_routers,
+        dropped=dropped,
+        rejected=rejected,
+        recording_complete=complete,
+        recording_problem=problem,
+        access_control=access is not None,
     )
+
+
+def recording_state(path: Path) -> tuple[bool, str]:
+    """``(complete, why not)`` from the recorder's own summary in the finished file."""
+    from recordings import reader
+
+    try:
+        summary = reader.metadata(path).get("recorder")
+    except Exception as exc:  # a file the recorder never finished
+        return False, f"{path}: {exc}"
+    if summary is None:
+        return False, f"{path}: the recorder's summary is missing (it did not finish the file)"
+    if summary.get("complete") == "true":
+        return True, ""
+    why = [f"stopped by {summary.get('stopped_by')}"]
+    if summary.get("missing_stats"):
+        why.append(f"no Stats from {summary['missing_stats']}")
+    return False, ", ".join(why)
 
 
 def _report_failure(bus, name: str, code: int) -> None:

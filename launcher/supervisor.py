@@ -2,7 +2,8 @@
 
 Children come from ``multiprocessing``'s forkserver with the heavy modules preloaded (a fork
 after ``zenoh.open`` hangs, and preloading makes hundreds of starts cheap); each child opens its
-own Zenoh session. Every child asks the kernel for a signal when its parent dies, ignores SIGINT
+own Zenoh session. Every child watches the launcher (a pidfd: :func:`watch_launcher`) and asks the
+kernel for a signal when its parent dies, ignores SIGINT
 (a terminal's Ctrl-C reaches the whole process group; the launcher orchestrates the stop), and
 the launcher joins or kills every child it started: no orphan survives a run.
 """
@@ -15,7 +16,9 @@ import importlib
 import multiprocessing
 import multiprocessing.forkserver
 import os
+import select
 import signal
+import threading
 import time
 from collections.abc import Iterable
 from multiprocessing.process import BaseProcess
@@ -54,10 +57,36 @@ def context() -> multiprocessing.context.BaseContext:
     return ctx
 
 
-def _child(target: str, death_signal: int, kwargs: dict[str, Any]) -> None:
-    """Entry point of every child: die with the parent, leave Ctrl-C to the launcher, run ``target``."""
+def watch_launcher(launcher: int, death_signal: int) -> None:
+    """Send ``death_signal`` to this process as soon as process ``launcher`` ends.
+
+    A child's parent is the forkserver, not the launcher, and the forkserver outlives a killed
+    launcher for as long as any child does (every child holds the write end of its "alive" pipe):
+    so a parent-death signal alone left the recorder, the forkserver and the resource tracker
+    running for minutes after a SIGKILL of the launcher. A pidfd (Linux >= 5.3) becomes readable
+    when its process exits, whoever its parent is, and is immune to pid reuse.
+    """
+    try:
+        fd = os.pidfd_open(launcher)
+    except ProcessLookupError:
+        os.kill(os.getpid(), death_signal)
+        return
+    except (AttributeError, OSError):  # no pidfd here: the parent-death signal still holds
+        return
+
+    def wait() -> None:
+        select.select([fd], [], [])
+        os.kill(os.getpid(), death_signal)
+
+    threading.Thread(target=wait, name="launcher-watch", daemon=True).start()
+
+
+def _child(target: str, death_signal: int, kwargs: dict[str, Any], launcher: int | None = None) -> None:
+    """Entry point of every child: die with the launcher, leave Ctrl-C to it, run ``target``."""
     with contextlib.suppress(Exception):
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, death_signal)
+    if launcher is not None:
+        watch_launcher(launcher, death_signal)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     module, _, function = target.rpartition(".")
     body = getattr(importlib.import_module(module), function)
@@ -86,11 +115,11 @@ class Supervisor:
     def start(self, name: str, target: str, *, death_signal: int = signal.SIGKILL, **kwargs: Any) -> BaseProcess:
         """Start ``target`` (``"package.module.function"``) as child ``name`` with ``kwargs``.
 
-        ``death_signal`` reaches the child if the launcher (hence the forkserver) dies without
-        stopping it: SIGKILL by default (a process blocked inside Zenoh cannot run a Python
+        ``death_signal`` reaches the child if the launcher dies without stopping it
+        (:func:`watch_launcher`): SIGKILL by default (a process blocked inside Zenoh cannot run a Python
         SIGTERM handler), SIGTERM for the recorder so that it can still finish its file.
         """
-        process = self.ctx.Process(target=_child, args=(target, int(death_signal), kwargs), name=name, daemon=False)
+        process = self.ctx.Process(target=_child, args=(target, int(death_signal), kwargs, os.getpid()), name=name, daemon=False)
         process.start()
         self.processes[name] = process
         return process

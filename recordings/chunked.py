@@ -6,7 +6,8 @@ writer packs each message record with one ``struct.pack`` into the open chunk an
 message index as a flat ``array``; everything else — schemas, channels, chunks, indexes,
 metadata, attachments, statistics, summary offsets, footer — is written with the ``mcap``
 package's own record classes, in the same order as its ``Writer`` (readable by any MCAP reader,
-checked against ``mcap.reader`` in the tests).
+checked against ``mcap.reader`` in the tests). Every CRC the format has is written: each chunk's
+(over its uncompressed records), the data section's (in DataEnd) and the summary's (in the footer).
 """
 
 from __future__ import annotations
@@ -66,6 +67,8 @@ class ChunkedWriter:
         self.message_count = 0
         self._start_time = self._end_time = 0
         self._offset = 0
+        #: CRC32 of everything written so far: the DataEnd record's data section CRC.
+        self._data_crc = 0
         self._write(MAGIC)
         self._write_record(Header(profile="", library=library))
 
@@ -73,6 +76,8 @@ class ChunkedWriter:
     def _write(self, data: bytes | bytearray) -> None:
         self._stream.write(data)
         self._offset += len(data)
+        # Cheap: compressed bytes, a fraction of what each chunk's CRC already hashes uncompressed.
+        self._data_crc = zlib.crc32(data, self._data_crc)
 
     def _write_record(self, record: object) -> int:
         """Write one record outside any chunk; returns its offset."""
@@ -177,7 +182,7 @@ class ChunkedWriter:
         """Write the last chunk, the summary section (repeated schemas and channels, statistics,
         chunk/attachment/metadata indexes, summary offsets) and the footer."""
         self.flush_chunk()
-        self._write_record(DataEnd(data_section_crc=0))
+        self._write_record(DataEnd(data_section_crc=self._data_crc))
         summary_start = self._offset
         builder = RecordBuilder()
         offsets: list[SummaryOffset] = []

@@ -3,8 +3,8 @@
 SHA-256 over every message in canonical order — ``(sim_ns, key below the run prefix, payload)``
 with the payload's :data:`bus.codec.VOLATILE_FIELDS` removed (at any depth) and re-encoded as
 canonical JSON (sorted keys, no spaces) — followed by the stable run metadata and the
-attachments. Arrival order, MCAP sequence numbers, HLC wall times, the run id, pids, hosts and
-package versions do not enter it.
+attachments. Arrival order, MCAP sequence numbers, HLC wall times, the run id (with its nonce,
+also where a ``Stats`` names full keys), pids, hosts and package versions do not enter it.
 """
 
 from __future__ import annotations
@@ -38,11 +38,17 @@ def _strip(value: Any) -> Any:
 
 
 def canonical_payload(data: bytes) -> bytes:
-    """Canonical JSON of a payload without volatile fields; a malformed payload is kept as is."""
+    """Canonical JSON of a payload without volatile fields; a malformed payload is kept as is.
+
+    A ``Stats``' counts are by full key: they are counted by key below the run prefix, since the
+    run id (with its nonce) is not content.
+    """
     try:
         value = msgspec.json.decode(data)
     except msgspec.DecodeError:
         return _MALFORMED + bytes(data)
+    if isinstance(value, dict) and isinstance(value.get("published"), dict):
+        value["published"] = {relative_key(k): n for k, n in value["published"].items()}
     return json.dumps(_strip(value), sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()
 
 

@@ -28,7 +28,7 @@ from typing import Any
 
 import msgspec
 
-from bus import keys
+from bus import codec, keys, messages
 from recordings.writer import RecordingWriter
 
 STOP_TIMEOUT = 10.0
@@ -42,10 +42,6 @@ class _Stamp(msgspec.Struct):
     sim_ns: int | None = None
 
 
-class _Published(msgspec.Struct):
-    """The part of a ``Stats`` message the recorder reads."""
-
-    published: dict[str, int] = {}
 
 
 class _Process(msgspec.Struct):
@@ -58,7 +54,9 @@ class _Process(msgspec.Struct):
 GONE_VERBS = ("exited", "crashed")
 
 _stamp = msgspec.json.Decoder(_Stamp)
-_published = msgspec.json.Decoder(_Published)
+# Stats and hellos are decoded whole: one that is not a whole message is no process's.
+_published = codec.decoder(messages.Stats)
+_hello = codec.decoder(messages.Hello)
 _process = msgspec.json.Decoder(_Process)
 _MAX_TIME = (1 << 64) - 1
 
@@ -77,18 +75,33 @@ class Completeness:
         self.expected: dict[str, int] = {}  # key -> messages published on it, summed over processes
         self.stop_requested = False
         self.malformed_stats = 0
+        self.rejected = 0  # hellos and Stats not of the process their key names
 
     def observe(self, key: str, data: bytes) -> None:
         """Note a control message (hello, stats, stop); any other key is ignored."""
         if key.startswith(self._hello):
-            self.processes.add(key[len(self._hello):])
-        elif key.startswith(self._stats):
+            # Only a process's own hello makes it one the stop waits for (garbage on hello/<x>
+            # must not hold the recording open, or mark it incomplete).
+            process = key[len(self._hello):]
             try:
-                counts = dict(_published.decode(data).published)
-            except msgspec.DecodeError:
+                said = _hello.decode(data).id
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                said = None
+            if said != process:
+                self.rejected += 1
+                return
+            self.processes.add(process)
+        elif key.startswith(self._stats):
+            process = key[len(self._stats):]
+            try:
+                stats = _published.decode(data)
+            except (msgspec.DecodeError, msgspec.ValidationError):
                 self.malformed_stats += 1
                 return
-            process = key[len(self._stats):]
+            if stats.process != process:
+                self.rejected += 1
+                return
+            counts = dict(stats.published)
             # Incremental (a run ends with one Stats per process: summing all of them each time
             # is quadratic in the number of processes).
             for k, n in self.published.get(process, {}).items():
@@ -160,6 +173,7 @@ class Sink:
             "messages": str(self.writer.message_count),
             "malformed": str(self.malformed),
             "malformed_stats": str(c.malformed_stats),
+            "rejected": str(c.rejected),
             "stopped_by": reason,
             "complete": str(c.complete(self.writer.counts)).lower(),
             "missing_stats": ",".join(c.missing_stats()),

@@ -4,12 +4,22 @@
 and run :func:`validate`, the semantic checks beyond the schema; :func:`with_overrides` applies the
 CLI's ``--seed`` / ``--duration``. Errors are :class:`ScenarioError` (a ``ValueError``):
 ``"<file>: <dotted.key>: <reason>"``.
+
+Every input is bounded (the ``MAX_*`` constants of :mod:`agents.scenario.schema`) and checked in
+the order that keeps each check cheap: the file's size before it is read, its nesting before
+tomllib (which recurses) sees it, the number of agents before anything is built per agent, and
+the sizes of polygons and point sets before the geometry runs. Whatever the input, the outcome
+is a :class:`~agents.scenario.schema.Scenario` or a :class:`ScenarioError` (fuzzed:
+``tests/agents/test_scenario_fuzz.py``).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import re
+import stat
+import sys
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,12 +31,30 @@ import numpy as np
 from agents import polygon
 from agents.scenario.schema import (
     _INFINITE_OK,
+    MAX_AGENTS,
+    MAX_COORDINATE,
+    MAX_DENSITY_FILE_BYTES,
+    MAX_DURATION,
+    MAX_FILE_BYTES,
+    MAX_GRID_CELLS,
+    MAX_ID_LENGTH,
+    MAX_KEY_PARTS,
+    MAX_NAME_LENGTH,
+    MAX_NESTING,
+    MAX_POINT_TESTS,
+    MAX_SEED,
+    MAX_TICKS,
+    MAX_TIME_NS,
+    MAX_VERTICES,
+    MIN_DT,
     RESERVED_IDS,
     Loss,
     RobotPath,
     GridDensity,
     Scenario,
     deployment_separation,
+    n_ticks,
+    tick_time_ns,
     WaypointPath,
 )
 from bus.keys import check_name
@@ -36,20 +64,38 @@ class ScenarioError(ValueError):
     """A scenario that cannot be used: the message names the file, the dotted key and the reason."""
 
 
-_AT = re.compile(r"^(?P<reason>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
 _FIELD = re.compile(r"(unknown|missing required) field `(?P<field>[^`]+)`")
 #: The tag values of each tagged union, by tag key (for "expected one of" in error messages).
 _TAGS = {
     "model": tuple(kind.__struct_config__.tag for kind in get_args(Loss)),
     "kind": tuple(kind.__struct_config__.tag for kind in get_args(RobotPath)),
 }
+#: Longest key or reason quoted in an error message: a hostile key or value can be megabytes.
+_MESSAGE_PART = 300
+
+
+def _clip(text: str, limit: int = _MESSAGE_PART) -> str:
+    """``text`` cut to ``limit`` characters (with how much was cut), for error messages."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def _brief(value: Any) -> str:
+    """``repr(value)`` for an error message, short even for a huge string or integer."""
+    try:
+        return _clip(repr(value), 80)
+    except ValueError:  # an int past Python's 4300-digit str() limit
+        return f"an {type(value).__name__} too large to print"
 
 
 def _translate(error: msgspec.ValidationError) -> tuple[str, str]:
     """``(dotted key, reason)`` from msgspec's ``"... - at `$.radio.loss.p`"`` message."""
-    match = _AT.match(str(error))
-    assert match is not None  # the pattern matches any string
-    reason, path = match["reason"], (match["path"] or "").lstrip(".")
+    # rpartition, not a regex: linear even when an unknown key in the message is megabytes long.
+    text = str(error)
+    reason, at, tail = text.rpartition(" - at `$")
+    if at and tail.endswith("`") and "`" not in tail[:-1]:
+        path = tail[:-1].lstrip(".")
+    else:
+        reason, path = text, ""
     field = _FIELD.search(reason)
     if field is not None:
         path = f"{path}.{field['field']}" if path else field["field"]
@@ -57,28 +103,159 @@ def _translate(error: msgspec.ValidationError) -> tuple[str, str]:
     elif reason.startswith("Invalid value") and path.rsplit(".", 1)[-1] in _TAGS:
         choices = ", ".join(repr(t) for t in _TAGS[path.rsplit(".", 1)[-1]])
         reason = f"{reason[0].lower()}{reason[1:]} (expected one of {choices})"
-    return path or "<top level>", reason
+    return _clip(path) or "<top level>", _clip(reason)
+
+
+# --------------------------------------------------------------------------- the raw text
+
+#: TOML strings and comments (possessive, so that no input makes them backtrack): what the
+#: nesting pre-check blanks out before it counts brackets and dots.
+_STRINGS_AND_COMMENTS = re.compile(
+    r'"""(?:[^"\\]++|\\.|"(?!""))*+"{0,2}"""'  # multi-line basic string
+    r"|'''(?:[^']++|'(?!''))*+'{0,2}'''"  # multi-line literal string
+    r'|"(?:[^"\\\n]++|\\.)*+"'  # basic string
+    r"|'[^'\n]*+'"  # literal string
+    r"|#[^\n]*+",  # comment
+    re.S,
+)
+#: A dotted key (or table header) of more than MAX_KEY_PARTS parts, strings blanked to ``s...``;
+#: the look-behind starts a match only where a part starts, so a long run is scanned once.
+_LONG_DOTTED = re.compile(r"(?<![A-Za-z0-9_-])(?:[A-Za-z0-9_-]++[ \t]*+\.[ \t]*+){%d}[A-Za-z0-9_-]" % MAX_KEY_PARTS)
+_ASSIGNMENT = re.compile(r"(?m)^[ \t]*([^=\[\]{}\n]+?)[ \t]*=")
+_HEADER = re.compile(r"(?m)^[ \t]*\[\[?[ \t]*([^\[\]\n]+?)[ \t]*\]")
+_BARE_PART = re.compile(r'"([A-Za-z0-9_-]+)"|\'([A-Za-z0-9_-]+)\'')
+_BRACKETS = np.zeros(256, dtype=np.int8)
+_BRACKETS[[ord("["), ord("{")]] = 1
+_BRACKETS[[ord("]"), ord("}")]] = -1
+
+
+def _blank(match: re.Match[str]) -> str:
+    """A string or comment replaced by as many characters (newlines kept, so offsets and line
+    numbers still point into the original): ``s`` for a string (one key part), space for a comment."""
+    text = match.group()
+    if text.startswith("#"):
+        return " " * len(text)
+    if "\n" not in text:
+        return "s" * len(text)
+    return re.sub(r"[^\n]", "s", text)
+
+
+def _key_at(text: str, code: str, at: int) -> str:
+    """The dotted key being assigned at offset ``at`` (after its table header's name), for an
+    error message; ``code`` is ``text`` with strings and comments blanked (same offsets)."""
+    assignment = header = None
+    for assignment in _ASSIGNMENT.finditer(code, 0, at):
+        pass  # keep the last one before ``at``
+    for header in _HEADER.finditer(code, 0, at):
+        pass
+
+    def name(match: re.Match[str]) -> str:
+        # Quotes off the parts that need none ("mission" -> mission), as msgspec names keys.
+        raw = re.sub(r"[ \t]*\.[ \t]*", ".", text[match.start(1):match.end(1)].strip())
+        return _BARE_PART.sub(lambda m: m.group(1) or m.group(2), raw)
+
+    if header is not None and (assignment is None or header.start() > assignment.start()):
+        return _clip(name(header), 80)
+    return _clip(".".join(name(m) for m in (header, assignment) if m is not None), 80) or "<top level>"
+
+
+def _structure_problem(text: str) -> tuple[str, str] | None:
+    """``(key, reason)`` if ``text`` nests arrays / inline tables deeper than MAX_NESTING or has a
+    dotted key of more than MAX_KEY_PARTS parts: what would make tomllib recurse until a
+    RecursionError, or take memory growing with the square of a key's length. Linear time."""
+    code = _STRINGS_AND_COMMENTS.sub(_blank, text)
+    if not code:
+        return None
+    # One byte per character (anything non-ASCII becomes "?"), so offsets stay the text's.
+    depth = np.cumsum(_BRACKETS[np.frombuffer(code.encode("ascii", "replace"), dtype=np.uint8)], dtype=np.int64)
+    if int(depth.max()) > MAX_NESTING:
+        at = int(np.argmax(depth > MAX_NESTING))
+        line = text.count("\n", 0, at) + 1
+        return _key_at(text, code, at), f"arrays and inline tables nested more than {MAX_NESTING} deep (line {line})"
+    dotted = _LONG_DOTTED.search(code)
+    if dotted is not None:
+        line = text.count("\n", 0, dotted.start()) + 1
+        return f"line {line}", f"a dotted key or table header of more than {MAX_KEY_PARTS} parts ({_clip(text[dotted.start():dotted.end()], 40)}...)"
+    return None
+
+
+def _agent_count_problem(raw: dict[str, Any]) -> tuple[str, str] | None:
+    """``(key, reason)`` if the parsed TOML lists more than MAX_AGENTS agents: checked before
+    msgspec or anything per agent runs, so 10^6 agents cost what parsing them did."""
+    beacons, robots = raw.get("beacons"), raw.get("robots")
+    n_beacons = len(beacons) if isinstance(beacons, list) else 0
+    n_robots = len(robots) if isinstance(robots, list) else 0
+    if n_beacons > MAX_AGENTS:
+        return "beacons", f"{n_beacons} beacons: a run holds at most {MAX_AGENTS} agents"
+    if n_beacons + n_robots > MAX_AGENTS:
+        return "robots", f"{n_robots} robots and {n_beacons} beacons are {n_robots + n_beacons} agents: a run holds at most {MAX_AGENTS}"
+    return None
 
 
 def loads(data: bytes | str, source: str = "<string>", search: str | None = None) -> Scenario:
     """Parse and validate scenario TOML; ``source`` names the file in error messages, ``search``
     is a folder searched first for the scenario's plugin modules (its file's)."""
+    try:
+        return _loads(data, source, search)
+    except RecursionError:
+        # The nesting pre-check should make this unreachable; the safety net names the file.
+        raise ScenarioError(f"{source}: nested too deeply to parse (Python's recursion limit)") from None
+    except MemoryError:
+        raise ScenarioError(f"{source}: too large to parse (out of memory)") from None
+
+
+def _loads(data: bytes | str, source: str, search: str | None) -> Scenario:
+    """:func:`loads` without its safety net."""
+    size = len(data) if isinstance(data, bytes) else len(data.encode("utf-8", "surrogatepass"))
+    if size > MAX_FILE_BYTES:
+        raise _too_large(source, size)
     if isinstance(data, bytes):
         try:
             data = data.decode("utf-8")
         except UnicodeDecodeError as exc:
             raise ScenarioError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    problem = _structure_problem(data)
+    if problem is not None:
+        raise ScenarioError(f"{source}: {problem[0]}: {problem[1]}")
     try:
         raw = tomllib.loads(data)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+        raise ScenarioError(f"{source}: invalid TOML: {_clip(str(exc))}") from None
+    except ValueError:  # tomllib lets int()'s own error out: more than 4300 digits
+        raise ScenarioError(f"{source}: invalid TOML: an integer too long to read (more than {sys.get_int_max_str_digits()} digits)") from None
+    problem = _agent_count_problem(raw)
+    if problem is not None:
+        raise ScenarioError(f"{source}: {problem[0]}: {problem[1]}")
     try:
         scenario = msgspec.convert(raw, Scenario)
     except msgspec.ValidationError as exc:
         key, reason = _translate(exc)
         raise ScenarioError(f"{source}: {key}: {reason}") from None
     scenario = _resolve_files(scenario, source, search)
-    return validate(with_behaviours(scenario, source, search), source)
+    scenario = validate(with_behaviours(scenario, source, search), source)
+    if size > MAX_FILE_BYTES // 8:
+        _check_canonical_size(scenario, source)
+    return scenario
+
+
+def _too_large(source: str, size: int) -> ScenarioError:
+    """The error for ``size`` bytes of TOML, over MAX_FILE_BYTES."""
+    return ScenarioError(f"{source}: {size / 2**20:.1f} MiB of TOML, more than the {MAX_FILE_BYTES // 2**20} MiB a scenario may be")
+
+
+def _check_canonical_size(s: Scenario, source: str) -> None:
+    """Refuse a scenario whose canonical TOML (every default written out: what a recording
+    attaches and reloads) would exceed MAX_FILE_BYTES. Only a file over an eighth of the limit
+    can get there (the defaults add < 3 MiB at MAX_AGENTS, and a value's text at most triples: a
+    non-ASCII character is written as a 6-byte escape), so only those pay for the encoding."""
+    from agents.scenario.canonical import to_toml_bytes
+
+    size = len(to_toml_bytes(s))
+    if size > MAX_FILE_BYTES:
+        raise ScenarioError(
+            f"{source}: its canonical TOML (what a recording attaches) would be {size / 2**20:.1f} MiB, "
+            f"more than the {MAX_FILE_BYTES // 2**20} MiB a scenario may be"
+        )
 
 
 def _resolve_files(s: Scenario, source: str, search: str | None) -> Scenario:
@@ -93,8 +270,19 @@ def _resolve_files(s: Scenario, source: str, search: str | None) -> Scenario:
     if not path.is_absolute():
         path = Path(search or ".") / path
     try:
+        # A regular file of bounded size only: /dev/zero or a FIFO would never end (np.load, sha256).
+        try:
+            info: os.stat_result | None = path.stat()
+        except FileNotFoundError:
+            info = None  # load_grid_file names the missing file
+        except OSError as exc:  # a name too long, a file where a folder should be, no permission
+            raise ValueError(f"cannot read density file {_clip(str(path), 200)!r}: {exc.strerror or exc}") from None
+        if info is not None and not stat.S_ISREG(info.st_mode):
+            raise ValueError(f"density file {str(path)!r} is not a regular file")
+        if info is not None and info.st_size > MAX_DENSITY_FILE_BYTES:
+            raise ValueError(f"density file {str(path)!r} is {info.st_size / 2**20:.1f} MiB, more than {MAX_DENSITY_FILE_BYTES / 2**20:.0f} MiB")
         load_grid_file(path)
-    except ValueError as exc:
+    except ValueError as exc:  # also Path's own, for a name holding a NUL
         raise ScenarioError(f"{source}: coverage.density.file: {exc}") from None
     digest = file_sha256(path)
     if spec.sha256 and spec.sha256 != digest:
@@ -127,7 +315,7 @@ def _agent_behaviour(agent: Any, kind: str, where: str, source: str, default: st
     try:
         spec = behaviours.get(name)
     except KeyError as exc:
-        raise ScenarioError(f"{source}: {where}.behaviour.kind: {exc.args[0]}") from None
+        raise ScenarioError(f"{source}: {where}.behaviour.kind: {_clip(exc.args[0])}") from None  # it quotes the name
     if kind not in spec.kinds:
         raise ScenarioError(f"{source}: {where}.behaviour.kind: behaviour {name!r} is for {' or '.join(spec.kinds)} agents, not a {kind}")
     try:
@@ -202,6 +390,13 @@ def agent(kind: str, spec: dict[str, Any], source: str = "<spawn>") -> Any:
     except msgspec.ValidationError as exc:
         key, reason = _translate(exc)
         raise ScenarioError(f"{source}: {key}: {reason}") from None
+    # The scenario's id rules (the schema bounds the length): a spawned id names keys too.
+    try:
+        check_name(value.id, "agent id")
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: id: {exc}") from None
+    if value.id in RESERVED_IDS:
+        raise ScenarioError(f"{source}: id: agent id {value.id!r} is reserved for a process ({', '.join(sorted(RESERVED_IDS))})")
     return _agent_behaviour(value, kind, kind, source)
 
 
@@ -209,7 +404,11 @@ def load(path: Path | str) -> Scenario:
     """Load and validate a scenario file; raises :class:`ScenarioError` naming file, key and reason."""
     path = Path(path)
     try:
-        data = path.read_bytes()
+        with path.open("rb") as file:
+            # One byte past the limit is enough to refuse: a huge file (or /dev/zero) is not read.
+            data = file.read(MAX_FILE_BYTES + 1)
+            if len(data) > MAX_FILE_BYTES:
+                raise _too_large(str(path), max(os.fstat(file.fileno()).st_size, len(data)))
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such scenario file") from None
     except IsADirectoryError:
@@ -223,19 +422,42 @@ def load(path: Path | str) -> Scenario:
 
 
 def _floats(obj: Any, path: str) -> Iterator[tuple[str, float]]:
-    """Every float leaf of a builtins tree with its dotted key."""
+    """Every float leaf of a builtins tree with its dotted key, except inside long arrays of
+    finite numbers (vertices, waypoints: thousands of leaves), which one numpy test skips."""
     if isinstance(obj, float):
         yield path, obj
     elif isinstance(obj, dict):
         for key, value in obj.items():
             yield from _floats(value, f"{path}.{key}" if path else key)
     elif isinstance(obj, (list, tuple)):
+        if len(obj) > 16 and _all_finite(obj):
+            return
         for i, value in enumerate(obj):
             yield from _floats(value, f"{path}[{i}]")
 
 
+def _all_finite(values: list[Any] | tuple[Any, ...]) -> bool:
+    """Whether ``values`` is a rectangular array of numbers, all finite (False: look closer)."""
+    try:
+        array = np.asarray(values, dtype=float)
+    except (ValueError, TypeError, OverflowError):  # ragged, strings, tables, a huge int
+        return False
+    return bool(np.isfinite(array).all())
+
+
 def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
-    """``(dotted key, reason)`` for each semantic error, in file order (first is reported)."""
+    """``(dotted key, reason)`` for each semantic error, in file order (first is reported).
+
+    :func:`validate` stops at the first, so the cheap bounds come before the work they bound:
+    lengths and counts, then the time axis, then the geometry (whose cost they cap).
+    """
+    if len(s.name) > MAX_NAME_LENGTH:  # before check_name, whose message would quote it all
+        yield "name", f"{len(s.name)} characters, more than {MAX_NAME_LENGTH}"
+        return
+    n_agents = len(s.beacons) + len(s.robots)
+    if n_agents > MAX_AGENTS:  # the loader counted the TOML already; this is for built Structs
+        yield "robots", f"{len(s.robots)} robots and {len(s.beacons)} beacons are {n_agents} agents: a run holds at most {MAX_AGENTS}"
+        return
     for key, value in _floats(msgspec.to_builtins(s), ""):
         if math.isnan(value) or (math.isinf(value) and key not in _INFINITE_OK):
             yield key, f"must be a finite number, got {value}"
@@ -244,14 +466,28 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
         check_name(s.name, "scenario name")
     except ValueError as exc:
         yield "name", str(exc)
+    yield from _time_problems(s)
 
     mission = np.asarray(s.mission, dtype=float).reshape(-1, 2)
-    try:
-        polygon.validate_polygon(mission, "polygon")
-        mission_ok = True
-    except ValueError as exc:
+    mission_ok = True
+    obstacles = s.coverage.obstacles if s.coverage is not None else ()
+    polygons = [("mission", s.mission)] + [(f"coverage.obstacles[{i}]", o) for i, o in enumerate(obstacles)]
+    for where, vertices in polygons:
+        far = next(((j, c, v) for j, point in enumerate(vertices) for c, v in enumerate(point) if abs(v) > MAX_COORDINATE), None)
+        if far is not None:
+            mission_ok = False
+            yield f"{where}[{far[0]}][{far[1]}]", f"must be within +-{MAX_COORDINATE:g} m, got {far[2]}"
+    n_vertices = sum(len(vertices) for _, vertices in polygons)
+    if n_vertices > MAX_VERTICES:
         mission_ok = False
-        yield "mission", str(exc)
+        yield ("coverage.obstacles" if obstacles else "mission"), (
+            f"{n_vertices} polygon vertices (mission and obstacles together), more than {MAX_VERTICES}")
+    if mission_ok:
+        try:
+            polygon.validate_polygon(mission, "polygon")
+        except ValueError as exc:
+            mission_ok = False
+            yield "mission", str(exc)
 
     seen: dict[str, str] = {}
     agents = [(f"beacons[{i}]", b.id) for i, b in enumerate(s.beacons)]
@@ -259,6 +495,9 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
     if not agents:
         yield "robots", "scenario has no agents (give at least one beacon or robot)"
     for where, agent_id in agents:
+        if len(agent_id) > MAX_ID_LENGTH:  # the schema bounds a loaded id; this, a built one
+            yield f"{where}.id", f"{len(agent_id)} characters, more than {MAX_ID_LENGTH}"
+            continue
         try:
             check_name(agent_id, "agent id")
         except ValueError as exc:
@@ -272,18 +511,15 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
             seen[agent_id] = where
 
     if mission_ok:
-        for i, b in enumerate(s.beacons):
-            if not polygon.contains(mission, np.asarray(b.position)):
-                yield f"beacons[{i}].position", f"{list(b.position)} is outside the mission polygon"
-        for i, r in enumerate(s.robots):
-            if not polygon.contains(mission, np.asarray(r.pose[:2])):
-                yield f"robots[{i}].pose", f"{list(r.pose[:2])} is outside the mission polygon"
-            if isinstance(r.path, WaypointPath):
-                if not r.path.points:
-                    yield f"robots[{i}].path.points", "needs at least one waypoint"
-                for j, p in enumerate(r.path.points):
-                    if not polygon.contains(mission, np.asarray(p)):
-                        yield f"robots[{i}].path.points[{j}]", f"{list(p)} is outside the mission polygon"
+        # Every position inside the mission, each tested against every edge: bound the pairs first.
+        n_points = len(s.beacons) + len(s.robots) + sum(len(o) for o in obstacles)
+        n_points += sum(len(r.path.points) for r in s.robots if isinstance(r.path, WaypointPath))
+        if n_points * len(mission) > MAX_POINT_TESTS:
+            yield "mission", (
+                f"{len(mission)} vertices and {n_points} positions to test inside it (agents, waypoints, obstacle "
+                f"vertices): more than {MAX_POINT_TESTS:.0e} vertex-position pairs; simplify the mission or use fewer positions")
+            return
+        yield from _outside_problems(s, mission)
 
     perfect = set()
     if s.coverage is not None and s.coverage.localization == "perfect":
@@ -302,9 +538,6 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
 
     if s.coverage is not None:
         yield from _coverage_problems(s, mission if mission_ok else None)
-
-    if s.duration < s.dt:
-        yield "duration", f"{s.duration} s is shorter than one tick (dt = {s.dt} s)"
 
     for i, part in enumerate(s.radio.partitions):
         where = f"radio.partitions[{i}]"
@@ -326,12 +559,72 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
                     member[agent_id] = f"{where}.groups[{g}]"
 
 
+def _time_problems(s: Scenario) -> Iterator[tuple[str, str]]:
+    """The time axis: dt and duration within bounds, at least one and at most MAX_TICKS ticks,
+    and the last tick's time (MCAP log_time, ns) within MAX_TIME_NS. The schema bounds dt and
+    duration for a loaded file; they are checked again for Structs built in code and for
+    :func:`with_overrides`, since ``n_ticks`` of an unbounded pair can overflow."""
+    if not MIN_DT <= s.dt <= MAX_DURATION:
+        yield "dt", f"must be between {MIN_DT:g} s and {MAX_DURATION:g} s (time is counted in integer ns), got {s.dt} s"
+        return
+    if not 0 < s.duration <= MAX_DURATION:
+        yield "duration", f"must be more than 0 s and at most {MAX_DURATION:g} s, got {s.duration} s"
+        return
+    if s.duration < s.dt:
+        yield "duration", f"{s.duration} s is shorter than one tick (dt = {s.dt} s)"
+        return
+    ticks = n_ticks(s)
+    if ticks > MAX_TICKS:
+        yield "duration", f"{s.duration} s of {s.dt} s ticks is {ticks} ticks, more than {MAX_TICKS:.0e}; use a longer dt or a shorter run"
+    elif tick_time_ns(s, ticks) > MAX_TIME_NS:  # unreachable within the bounds above; the invariant they keep
+        yield "duration", f"the last tick's time, {tick_time_ns(s, ticks)} ns, does not fit the recording's int64 ns"
+
+
+def _inside(mission: np.ndarray, points: list[Any]) -> np.ndarray:
+    """``polygon.contains(mission, p)`` for each point, in chunks of ~2^16 vertex-point pairs:
+    the same answers as one call per point, without one numpy round per point."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    out = np.zeros(len(pts), dtype=bool)
+    step = max(1, 2**16 // len(mission))
+    with np.errstate(over="ignore", invalid="ignore"):  # a far point (< 1e308) is simply outside
+        for first in range(0, len(pts), step):
+            out[first:first + step] = polygon.contains(mission, pts[first:first + step])
+    return out
+
+
+def _outside_problems(s: Scenario, mission: np.ndarray) -> Iterator[tuple[str, str]]:
+    """Beacons, robots and waypoints outside the (valid) mission polygon, in file order."""
+    points: list[Any] = [b.position for b in s.beacons]
+    for r in s.robots:
+        points.append(r.pose[:2])
+        if isinstance(r.path, WaypointPath):
+            points.extend(r.path.points)
+    if not points:
+        return
+    inside = iter(_inside(mission, points).tolist())
+    for i, b in enumerate(s.beacons):
+        if not next(inside):
+            yield f"beacons[{i}].position", f"{list(b.position)} is outside the mission polygon"
+    for i, r in enumerate(s.robots):
+        if not next(inside):
+            yield f"robots[{i}].pose", f"{list(r.pose[:2])} is outside the mission polygon"
+        if isinstance(r.path, WaypointPath):
+            if not r.path.points:
+                yield f"robots[{i}].path.points", "needs at least one waypoint"
+            for j, p in enumerate(r.path.points):
+                if not next(inside):
+                    yield f"robots[{i}].path.points[{j}]", f"{list(p)} is outside the mission polygon"
+
+
 def _deployment_problems(s: Scenario, seen: dict[str, str], mission: np.ndarray | None) -> Iterator[tuple[str, str]]:
     """The ``[deployment]`` table's checks beyond the schema (anchors, deployers, radii)."""
     d = s.deployment
     assert d is not None
     if len(s.beacons) < 3:
         yield "beacons", f"[deployment] grows the network from the scenario's beacons (the anchors): needs at least 3, got {len(s.beacons)}"
+    n_agents = len(s.beacons) + len(s.robots)
+    if n_agents + d.budget > MAX_AGENTS:  # every deployed beacon is one more agent process
+        yield "deployment.budget", f"{d.budget} more beacons on top of {n_agents} agents would exceed the {MAX_AGENTS} agents a run holds (at most {MAX_AGENTS - n_agents})"
     separation = deployment_separation(d)
     if separation > d.d_max:
         yield "deployment.separation", f"{separation} m exceeds d_max ({d.d_max} m): no candidate could ever be acceptable"
@@ -365,8 +658,10 @@ def _coverage_problems(s: Scenario, mission: np.ndarray | None) -> Iterator[tupl
     robots = set(coverage_robots(s))
     if not robots:
         yield "robots", "[coverage] needs at least one robot with the coverage behaviour"
+    # One membership test for all the starts (per robot and obstacle, it would be a numpy round each).
+    free = space.contains(np.asarray([r.pose[:2] for r in s.robots], dtype=float).reshape(-1, 2)).tolist()
     for i, r in enumerate(s.robots):
-        if r.id in robots and not space.contains(np.asarray(r.pose[:2], dtype=float))[0]:
+        if r.id in robots and not free[i]:
             yield f"robots[{i}].pose", f"{list(r.pose[:2])} is inside an obstacle"
         if r.id in robots and c.localization == "estimated" and not r.localize:
             yield f"robots[{i}].localize", 'a coverage robot with localization = "estimated" must localize (or set [coverage] localization = "perfect")'
@@ -377,10 +672,13 @@ def _coverage_problems(s: Scenario, mission: np.ndarray | None) -> Iterator[tupl
     if c.grid > c.radius:
         yield "coverage.grid", f"{c.grid} m cells are coarser than the sensing radius ({c.radius} m)"
     x0, y0, x1, y1 = space.bounds
-    cells = round((x1 - x0) / c.grid) * round((y1 - y0) / c.grid)
-    if cells > 4_000_000:
-        yield "coverage.grid", f"{c.grid} m gives {cells} grid cells over the mission; use a coarser grid"
-    elif cells and round((x1 - x0) / c.grid) * round((y1 - y0) / c.grid) < c.cells:
+    across, up = (x1 - x0) / c.grid, (y1 - y0) / c.grid
+    # In floats first: a tiny grid makes these inf (round() would raise) or too large to count.
+    if not across * up <= 2 * MAX_GRID_CELLS:
+        yield "coverage.grid", f"{c.grid} m gives about {across * up:.3g} grid cells over the mission (at most {MAX_GRID_CELLS}); use a coarser grid"
+    elif (cells := round(across) * round(up)) > MAX_GRID_CELLS:
+        yield "coverage.grid", f"{c.grid} m gives {cells} grid cells over the mission (at most {MAX_GRID_CELLS}); use a coarser grid"
+    elif cells and cells < c.cells:
         yield "coverage.cells", f"{c.cells} Voronoi cells need at least as many grid cells, the grid has {cells}"
     if c.settle >= s.duration:
         yield "coverage.settle", f"{c.settle} s is not shorter than the run ({s.duration} s)"
@@ -397,10 +695,12 @@ def validate(s: Scenario, source: str = "<scenario>") -> Scenario:
 
     Checks beyond the schema: finite numbers, valid/unique/unreserved ids, a simple mission
     polygon with >= 3 vertices, agents and waypoints inside it, >= 3 beacons if a robot
-    localizes, at least one tick, partitions with end > start naming known ids once.
+    localizes, at least one tick, partitions with end > start naming known ids once; and the
+    schema's bounds that span fields (agents, ticks, vertices, coordinates, point tests).
     """
     for key, reason in _problems(s):
-        raise ScenarioError(f"{source}: {key}: {reason}")
+        # Clipped: a reason may list every robot id, or quote a value.
+        raise ScenarioError(f"{source}: {key}: {_clip(reason, 1000)}")
     return s
 
 
@@ -408,12 +708,12 @@ def with_overrides(s: Scenario, seed: int | None = None, duration: float | None 
     """``s`` with the CLI's ``--seed`` / ``--duration`` applied (None keeps the scenario's)."""
     changes: dict[str, Any] = {}
     if seed is not None:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ScenarioError(f"--seed: must be an integer >= 0, got {seed!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+            raise ScenarioError(f"--seed: must be an integer from 0 to {MAX_SEED} (2^63 - 1: TOML's integers), got {_brief(seed)}")
         changes["seed"] = seed
     if duration is not None:
-        if not (isinstance(duration, (int, float)) and 0 < duration < math.inf):
-            raise ScenarioError(f"--duration: must be a positive finite number of seconds, got {duration!r}")
+        if isinstance(duration, bool) or not (isinstance(duration, (int, float)) and 0 < duration <= MAX_DURATION):
+            raise ScenarioError(f"--duration: must be a positive number of seconds, at most {MAX_DURATION:g}, got {_brief(duration)}")
         changes["duration"] = float(duration)
     return validate(msgspec.structs.replace(s, **changes), f"{s.name} (with overrides)")
 

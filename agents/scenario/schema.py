@@ -1,14 +1,15 @@
 """The scenario schema: what a scenario holds and its defaults (the Structs below).
 
-This module is the ONE place that knows what a scenario holds and what its defaults are.
+This module is the ONE place that knows what a scenario holds, what its defaults are and how
+large each part may be (the ``MAX_*`` / ``MIN_*`` bounds below, with why).
 Loading and validation are :mod:`agents.scenario.load`, the canonical encoding
 :mod:`agents.scenario.canonical`. A scenario file looks like::
 
-    name = "demo"                 # run name; a valid key chunk (bus.keys.check_name)
-    seed = 7                      # run seed (>= 0)
-    dt = 0.1                      # tick length, s (> 0)
-    duration = 15.0               # simulated seconds (> 0); n_ticks = ceil(duration / dt)
-    mission = [[0, 0], [1, 0], [1, 1], [0, 1]]    # simple polygon, >= 3 vertices, m
+    name = "demo"                 # run name; a valid key chunk (bus.keys.check_name), <= 64 chars
+    seed = 7                      # run seed (0 .. 2^63 - 1)
+    dt = 0.1                      # tick length, s (1e-6 .. 1e9)
+    duration = 15.0               # simulated seconds (> 0, <= 1e9); n_ticks = ceil(duration / dt) <= 10^7
+    mission = [[0, 0], [1, 0], [1, 1], [0, 1]]    # simple polygon, 3 .. 10 000 vertices, m
 
     [[beacons]]
     id = "b1"
@@ -78,16 +79,91 @@ from agents.coverage import params as cover
 from agents.deployment import params as deploy
 from agents.localization import params as thesis
 from agents import polygon
-__all__ = ["TAU", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
+__all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi
+
+# --------------------------------------------------------------------------- bounds
+# Every limit a scenario is held to, in this one place (README "Scenario bounds" has the table).
+# A scenario past one is refused by the loader before any process starts (agents.scenario.load),
+# naming the file and the key: nothing below is a silent clamp.
+
+#: Characters in an agent id (beacons, robots, deployers, partition members, spawned agents). An id
+#: is one key chunk of every key the agent publishes on (``swarm/<run>/radio/<src>/<dst>`` holds
+#: two), of its process title and of its log file name; Zenoh panics on very long chunks.
+MAX_ID_LENGTH = 64
+#: Characters in the scenario name: it makes the run id ``<name>-s<seed>`` (a key chunk) and the
+#: default recording ``out/<name>-seed<seed>.mcap`` (a file name is at most 255 bytes).
+MAX_NAME_LENGTH = 64
+#: Agents in one run (beacons + robots, and a ``[deployment]`` budget's beacons on top). The
+#: runtime targets 1000 agents per run (one process each); 4x that leaves room and still fits
+#: one machine's process and socket limits. Counted on the parsed TOML, before any per-agent work.
+MAX_AGENTS = 4096
+#: Largest integer anywhere: TOML integers are signed 64-bit (the canonical TOML must stay TOML),
+#: and numpy / msgpack hold nothing wider.
+MAX_INT = 2**63 - 1
+#: Largest run seed: the same int64 range (numpy's SeedSequence would take more, TOML would not).
+MAX_SEED = MAX_INT
+#: Shortest tick, s. Simulated time is integer ns (MCAP log_time), so a tick of 1 us is 1000 ns:
+#: tick times stay distinct and exact to 0.1 %, where dt = 1e-12 would make every tick time 0.
+MIN_DT = 1e-6
+#: Longest run (and tick), simulated s: about 31.7 years. The last tick's time is below
+#: 2 x duration (dt <= duration), so 2e18 ns, well inside the int64 ns that log_time is held in
+#: (2^63 ns = 292 years); 1e300 s, or dt = 1e10 s, would overflow it.
+MAX_DURATION = 1e9
+#: Ticks in a run, ceil(duration / dt): 10^7 ticks of 0.1 s are 11.6 simulated days, which takes
+#: days of wall time at the real-time factors measured; past that a run cannot end in practice.
+MAX_TICKS = 10**7
+#: Largest simulated time, ns: MCAP log_time is uint64; kept within int64 for signed readers.
+MAX_TIME_NS = 2**63 - 1
+#: Vertices of all polygons together (the mission and the ``[coverage]`` obstacles). The
+#: simplicity check is O(K log K) (agents.polygon), but membership tests and the coverage world
+#: are O(K) per point and tick: 10 000 vertices is any real site plan.
+MAX_VERTICES = 10_000
+#: ``[coverage]`` obstacles: each is a membership test per point and a set of edges per move.
+MAX_OBSTACLES = 256
+#: Largest |coordinate| of a mission or obstacle vertex, m (1000 km): every position is inside
+#: the mission, so this bounds them all, and keeps areas, grids and cross products finite.
+MAX_COORDINATE = 1e6
+#: Waypoints in one robot's path.
+MAX_WAYPOINTS = 10_000
+#: Positions the loader tests for being inside the mission (agents, waypoints, obstacle vertices)
+#: times the vertices tested against: each pair costs ~0.1 us of numpy, so 10^7 pairs keep the
+#: check under ~2 s (a 10 000-vertex mission admits 1000 positions; a square, any number).
+MAX_POINT_TESTS = 10**7
+#: Bytes of scenario TOML, also of its canonical form (every default written out), which a
+#: recording attaches and reloads: MAX_AGENTS robots with 64-character ids and every default
+#: written out are ~2.1 MiB. tomllib parses 1-3 MB/s (dense arrays of numbers are the slowest),
+#: so the worst file costs a few seconds. A file of 10^6 agents (~32 MiB) is refused unread.
+MAX_FILE_BYTES = 4 * 2**20
+#: Arrays and inline tables nested in one another. The schema needs 4 (obstacles are arrays of
+#: arrays of points); Python's tomllib recurses per level and dies near 300-1000 (RecursionError).
+MAX_NESTING = 32
+#: Parts of one dotted key or table header (``[coverage.density]`` has 2; the schema needs at
+#: most 3). tomllib's memory grows with the square of a key's parts: 10^5 parts take > 20 GB.
+MAX_KEY_PARTS = 8
+#: Characters in a plugin module name or a density file path (Linux PATH_MAX).
+MAX_PATH_LENGTH = 4096
+#: Cells of the ``[coverage]`` grid over the mission's box (each is sensed and stored per robot).
+MAX_GRID_CELLS = 4_000_000
+#: Bytes of a ``[coverage]`` grid density ``.npy`` file: MAX_GRID_CELLS float64 values and a header.
+MAX_DENSITY_FILE_BYTES = 8 * MAX_GRID_CELLS + 2**16
+#: Sample points per side of ``[deployment]`` quality metrics: per_side^2 points, at most
+#: MAX_GRID_CELLS like the coverage grid.
+MAX_PER_SIDE = 2000
 
 Probability = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 Variance = Annotated[float, msgspec.Meta(ge=0.0)]
 Positive = Annotated[float, msgspec.Meta(gt=0.0)]
 NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]
-Count = Annotated[int, msgspec.Meta(ge=0)]
+Count = Annotated[int, msgspec.Meta(ge=0, le=MAX_INT)]
 Point = tuple[float, float]
+#: An agent id: a key chunk (checked by bus.keys.check_name in validation) of bounded length.
+Id = Annotated[str, msgspec.Meta(max_length=MAX_ID_LENGTH)]
+#: A polygon's vertices: at most MAX_VERTICES (the total over all polygons is checked in validation).
+Vertices = Annotated[tuple[Point, ...], msgspec.Meta(max_length=MAX_VERTICES)]
+#: A plugin module name or a file path.
+_PathText = Annotated[str, msgspec.Meta(max_length=MAX_PATH_LENGTH)]
 
 #: Process names that agents may not take (they name hello/stats keys of their own).
 RESERVED_IDS = frozenset({"world", "launcher", "recorder"})
@@ -134,7 +210,7 @@ class WaypointPath(_Schema, tag_field="kind", tag="waypoints"):
     cos(heading_error))``, capped so one tick does not overshoot the waypoint.
     """
 
-    points: tuple[Point, ...]
+    points: Annotated[tuple[Point, ...], msgspec.Meta(max_length=MAX_WAYPOINTS)]
     speed: Positive = 0.5
     tolerance: Positive = 0.05
     turn_gain: Positive = 3.0
@@ -156,7 +232,7 @@ class Beacon(_Schema):
     behaviour's validated parameter Struct.
     """
 
-    id: str
+    id: Id
     position: Point
     variance: Variance = 0.0
     behaviour: Any = None
@@ -174,7 +250,7 @@ class Robot(_Schema):
     plug-in's (:mod:`agents.world.bodies`); default the behaviour's.
     """
 
-    id: str
+    id: Id
     pose: tuple[float, float, float]
     wheel_radius: Positive = 0.05
     axle: Positive = 0.2
@@ -185,7 +261,7 @@ class Robot(_Schema):
     localize: bool = True
     path: RobotPath = ThesisPath()
     behaviour: Any = None
-    body: str | None = None
+    body: Annotated[str, msgspec.Meta(max_length=MAX_ID_LENGTH)] | None = None
 
 
 # --------------------------------------------------------------------------- sensing, radio
@@ -234,7 +310,7 @@ class Partition(_Schema):
 
     start: NonNegative
     end: Positive
-    groups: tuple[tuple[str, ...], ...]
+    groups: tuple[tuple[Id, ...], ...]
 
 
 class Radio(_Schema):
@@ -260,7 +336,7 @@ class Localization(_Schema):
 class Deployer(_Schema):
     """A robot that carries beacons to their designed locations (``placement = "carried"``)."""
 
-    id: str
+    id: Id
     capacity: Count = 10
 
 
@@ -302,7 +378,7 @@ class Deployment(_Schema):
     self_range: Positive | None = None
     repair_shrink: Annotated[float, msgspec.Meta(gt=0.0, lt=1.0)] = deploy.REPAIR_SHRINK
     repair_floor: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = deploy.REPAIR_FLOOR
-    per_side: Annotated[int, msgspec.Meta(ge=2)] = deploy.GRID_POINTS
+    per_side: Annotated[int, msgspec.Meta(ge=2, le=MAX_PER_SIDE)] = deploy.GRID_POINTS
 
 
 def deployment_separation(d: Deployment) -> float:
@@ -357,8 +433,8 @@ class GridDensity(_Schema, tag_field="kind", tag="grid"):
     folder (the loader makes it absolute and records its ``sha256``, so a changed file is a
     different scenario)."""
 
-    file: str
-    sha256: str = ""
+    file: _PathText
+    sha256: Annotated[str, msgspec.Meta(max_length=64)] = ""  # a hex sha256 digest
 
 
 DensitySpec = Union[UniformDensity, BumpsDensity, GridDensity]
@@ -371,7 +447,7 @@ class StaticSensors(_Schema):
     >= ``threshold`` (C_th, Eq. 51) by the range model of Eq. 50 (``r``, ``r_l``, ``lam``,
     ``beta``; m). The robots then cover the residual R-hat (1 - C_static)."""
 
-    count: Annotated[int, msgspec.Meta(ge=1)] = 10
+    count: Annotated[int, msgspec.Meta(ge=1, le=MAX_INT)] = 10
     threshold: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = cover.CoverageParams().coverage_threshold
     r_min: Positive = cover.CoverageParams().r_min
     r: Positive = cover.RangeSensorParams().r
@@ -407,8 +483,8 @@ class Coverage(_Schema):
     radius: Positive = cover.SensingParams().radius
     p0: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = cover.SensingParams().p0
     lam: NonNegative = cover.SensingParams().lam
-    obstacles: tuple[tuple[Point, ...], ...] = ()
-    cells: Annotated[int, msgspec.Meta(ge=1)] = cover.ExplorationParams().cells
+    obstacles: Annotated[tuple[Vertices, ...], msgspec.Meta(max_length=MAX_OBSTACLES)] = ()
+    cells: Annotated[int, msgspec.Meta(ge=1, le=MAX_INT)] = cover.ExplorationParams().cells
     lloyd_iterations: Count = cover.ExplorationParams().lloyd_iterations
     memory: NonNegative = float(cover.ExplorationParams().memory or 0) * cover.ITERATION_S
     settle: NonNegative = 0.0
@@ -422,14 +498,14 @@ class Scenario(_Schema):
     register behaviours; a scenario file's folder is searched first).
     """
 
-    name: str
-    plugins: tuple[str, ...] = ()
-    seed: Count = 0
-    dt: Positive = 0.1
-    duration: Positive = 15.0
-    mission: tuple[Point, ...] = _UNIT_SQUARE
-    beacons: tuple[Beacon, ...] = ()
-    robots: tuple[Robot, ...] = ()
+    name: Annotated[str, msgspec.Meta(max_length=MAX_NAME_LENGTH)]
+    plugins: tuple[_PathText, ...] = ()
+    seed: Annotated[int, msgspec.Meta(ge=0, le=MAX_SEED)] = 0
+    dt: Annotated[float, msgspec.Meta(ge=MIN_DT, le=MAX_DURATION)] = 0.1
+    duration: Annotated[float, msgspec.Meta(gt=0.0, le=MAX_DURATION)] = 15.0
+    mission: Vertices = _UNIT_SQUARE
+    beacons: Annotated[tuple[Beacon, ...], msgspec.Meta(max_length=MAX_AGENTS)] = ()
+    robots: Annotated[tuple[Robot, ...], msgspec.Meta(max_length=MAX_AGENTS)] = ()
     sensors: Sensors = Sensors()
     radio: Radio = Radio()
     localization: Localization = Localization()

@@ -22,6 +22,7 @@ tick ``idle``. Beacon spawns beyond the deployment budget are refused (``control
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -74,6 +75,8 @@ class Clock:
         self.awaiting: set[str] = set(self.live)  # hello needed before the next announcement
         self.joined: set[str] = set(self.live)  # agents at their first tick
         self.done: dict[str, Done] = {}
+        self.seq_of: dict[str, int] = {}  # each agent's last transmission's sequence number
+        self.rejected = 0  # messages impossible for the protocol (dropped)
         self.expected: list[str] = []
         self.outstanding: set[str] = set()
         self.outbox: list[tuple[str, int, str]] = []  # (src, seq, dst) sent at the previous tick
@@ -109,6 +112,12 @@ class Clock:
             return
         if kind == keys.HELLO:
             if name in self.world.agents:
+                hello = self.t.decode(payload, Hello, key)
+                if hello is None:
+                    return  # counted as malformed
+                if hello.id != name:
+                    self._reject(name, key, f"a hello of {hello.id!r}")
+                    return
                 self.hello.add(name)
                 if name in self.awaiting:
                     self.awaiting.discard(name)
@@ -117,9 +126,46 @@ class Clock:
                     self.since = self.now()
         elif kind == keys.DONE:
             message = self.t.decode(payload, Done, key)
-            if message is not None and message.tick == self.tick and message.agent == name and self.phase == "done":
+            if message is None:
+                return
+            why = self._impossible(name or "", message)
+            if why is not None:
+                self._reject(name or "", key, why)
+            elif message.tick == self.tick and self.phase == "done" and name in self.outstanding:
                 self.done[name] = message
                 self.outstanding.discard(name)
+                self.seq_of[name] = max((seq for seq, _ in message.sent), default=self.seq_of.get(name, -1))
+
+    def _impossible(self, name: str, message: Done) -> str | None:
+        """Why ``message`` (on ``done/<name>``) cannot be the agent's own Done, or None.
+
+        An agent's Done is for the tick being played (or a repeat of one already taken), names
+        the agent of its key, and lists its transmissions with consecutive sequence numbers
+        following its last ones: anything else would steer the run, or stall its receivers waiting
+        for a transmission never made. (A unicast to an agent not in the run reaches no one.)
+        """
+        if message.agent != name:
+            return f"a Done for {message.agent!r} on the key of {name!r}"
+        if name not in self.world.agents:
+            return "a Done from an agent that is not in the run"
+        if message.tick > self.tick or (message.tick == self.tick and self.phase != "done"):
+            return f"a Done for tick {message.tick}, not yet announced (tick {self.tick})"
+        if message.tick < self.tick or name not in self.outstanding:
+            taken = self.done.get(name) if message.tick == self.tick else None
+            if taken is not None and taken != message:
+                return f"a second, different Done for tick {message.tick}"
+            return None  # a late repeat: nothing to take
+        first = self.seq_of.get(name, -1) + 1
+        if [seq for seq, _ in message.sent] != list(range(first, first + len(message.sent))):
+            return f"transmissions {[seq for seq, _ in message.sent][:5]} do not follow its last sequence number {first - 1}"
+        return None
+
+    def _reject(self, agent: str, key: str, why: str) -> None:
+        """Drop a message impossible for the protocol: counted, logged, recorded (``control/rejected``)."""
+        self.rejected += 1
+        self.t.malformed += 1
+        print(f"[world] rejected a message on {key}: {why}", file=sys.stderr, flush=True)
+        self._control("rejected", agent, f"{key}: {why}")
 
     def vanished(self, agent: str) -> None:
         """The liveliness token of ``agent`` is gone (the driver's watcher)."""
@@ -305,6 +351,8 @@ class Clock:
         try:
             if spawn.kind == "beacon" and self.budget is not None and self.added >= self.budget:
                 raise scn.ScenarioError(f"{spawn.id}: the deployment budget of {self.budget} beacons is spent")
+            if len(self.ever) >= scn.MAX_AGENTS:
+                raise scn.ScenarioError(f"{spawn.id}: a run holds at most {scn.MAX_AGENTS} agents over its life")
             if spawn.id in self.ever:
                 raise scn.ScenarioError(f"{spawn.id}: id: agent id {spawn.id!r} is taken")
             keys.check_name(spawn.id, "agent id")

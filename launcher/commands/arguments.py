@@ -33,3 +33,33 @@ def positive_float(text: str) -> float:
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
     return value
+
+
+#: Zenoh link protocols ``--connect`` accepts (``<protocol>/<host>:<port>``).
+PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+
+
+def endpoint(text: str) -> str:
+    """A Zenoh endpoint ``<protocol>/<host>:<port>`` (checked for form only: see :func:`reachable`)."""
+    protocol, _, address = text.partition("/")
+    host, _, port = address.rpartition(":")
+    if protocol not in PROTOCOLS or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(
+            f"expected <protocol>/<host>:<port> with protocol one of {', '.join(PROTOCOLS)} (e.g. tcp/127.0.0.1:7447), got {text!r}")
+    return text
+
+
+def reachable(text: str, timeout: float = 2.0) -> str | None:
+    """Why nothing accepts a TCP connection at endpoint ``text`` (None if something does, or the
+    protocol is not TCP-based): a dead ``--connect`` is refused at once, not after Zenoh's timeout."""
+    import socket
+
+    protocol, _, address = text.partition("/")
+    if protocol not in ("tcp", "tls", "ws"):
+        return None
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            return None
+    except OSError as exc:
+        return exc.strerror or str(exc)

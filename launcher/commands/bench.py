@@ -32,6 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             sub.add_argument("--agents", type=positive_int, default=100, help="number of agents (default: 100)")
             sub.add_argument("--inproc", action="store_true", help="also run it in one process: RTF side by side, same digest")
             sub.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: 30; 2 with --quick)")
+            sub.add_argument("--no-open-run", dest="access", action="store_false",
+                             help="skip the second run without authentication and ACL (their cost, side by side)")
         sub.set_defaults(func=_run)
 
 
@@ -39,7 +41,7 @@ def _run(args: argparse.Namespace) -> int:
     module = importlib.import_module(BENCHES[args.bench])
     options = {"quick": args.quick}
     if args.bench == "swarm":
-        options.update(agents=args.agents, inproc=args.inproc, duration=args.duration)
+        options.update(agents=args.agents, inproc=args.inproc, duration=args.duration, access=args.access)
     result = module.run(**options)
     print(json.dumps(result, indent=2) if args.json else module.format_table(result))
     return 0

@@ -9,14 +9,14 @@ from launcher.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("recover", help="recover every complete chunk of a truncated MCAP file")
-    parser.add_argument("file", type=Path, help="truncated MCAP file")
+    parser = subparsers.add_parser("recover", help="recover every intact chunk of a truncated or damaged MCAP file")
+    parser.add_argument("file", type=Path, help="truncated or damaged MCAP file")
     parser.add_argument("-o", "--output", type=Path, required=True, help="recovered MCAP file to write")
     parser.set_defaults(func=_recover)
 
 
 def _recover(args: argparse.Namespace) -> int:
-    """Write the recovered file and say what was kept."""
+    """Write the recovered file and say what was kept and what was dropped."""
     from recordings.recover import recover
 
     broken, fixed = Path(args.file), Path(args.output)
@@ -26,8 +26,26 @@ def _recover(args: argparse.Namespace) -> int:
         # FileExistsError (the output is never overwritten) and permission errors are the user's
         # to fix, but the CLI maps only the FileNotFoundError family to exit code 2
         raise UsageError(str(exc)) from None
-    tail = ("the tail was cut off: the incomplete chunk after them was dropped"
-            if result["truncated"] else "the file was complete")
+    if result["truncated"]:
+        tail = "the tail was cut off: the incomplete chunk after them was dropped"
+    else:
+        tail = "the rest of the file was intact" if result["dropped"] else "the file was complete"
     print(f"recovered {result['messages']} messages in {result['chunks']} complete chunks "
           f"from {broken} into {fixed}; {tail}")
+    for line in _losses(result):
+        print(line)
     return 0
+
+
+def _losses(result: dict) -> list[str]:
+    """One line per dropped chunk or unreadable region, and for messages that lost their channel."""
+    lines = []
+    for drop in result["dropped"]:
+        if drop["chunk"] is not None:
+            place = f"chunk {drop['chunk']} at byte {drop['offset']}"
+        else:
+            place = f"bytes {drop['offset']}-{drop['end']}" if "end" in drop else f"the record at byte {drop['offset']}"
+        lines.append(f"dropped {place}: {drop['reason']}")
+    if result["orphaned"]:
+        lines.append(f"dropped {result['orphaned']} messages whose channel was defined only in a dropped chunk")
+    return lines + [f"note: {note}" for note in result["notes"]]

@@ -7,8 +7,14 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from launcher.commands.arguments import positive_float, seed
+from launcher.commands.arguments import endpoint, positive_float, reachable, seed
 from launcher.errors import UsageError
+
+#: ``swarm run``/``demo`` exit codes (documented in the README): 0 the run completed cleanly,
+#: 1 it ran but something failed (a process crashed or was dropped as stalled, the recorder died
+#: or left an incomplete file, the world failed), 2 bad input (nothing started), 130 a signal.
+EXIT_FAILED = 1
+EXIT_SIGNAL = 130
 
 if TYPE_CHECKING:
     from agents import scenario as scn
@@ -19,7 +25,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed, default=None, help="run seed (default: the scenario's)")
     parser.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: the scenario's)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
-    parser.add_argument("--connect", default=None, metavar="ENDPOINT", help="use an existing Zenoh router (e.g. tcp/127.0.0.1:7447)")
+    parser.add_argument("--connect", type=endpoint, default=None, metavar="ENDPOINT", help="use an existing Zenoh router (e.g. tcp/127.0.0.1:7447)")
     parser.add_argument("--inproc", action="store_true", help="run every agent inside this one process (same recording digest, no Zenoh)")
 
 
@@ -67,6 +73,10 @@ def _summary_table(path: Path, result: Any) -> str:
         rows.append(("agents joined at run time", str(result.joined)))
     if result.failures:
         rows.append(("failed processes", ", ".join(f"{n} ({c})" for n, c in result.failures)))
+    if result.dropped:
+        rows.append(("agents dropped by the world", ", ".join(a for a, _ in result.dropped)))
+    if result.rejected:
+        rows.append(("messages rejected", str(result.rejected)))
     try:
         from recordings import inspect
 
@@ -102,8 +112,9 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
 
     s = scn.with_overrides(s, seed=args.seed, duration=args.duration)
     out = args.out if args.out is not None else runner.default_out(s)
-    if out.exists() and out.is_dir():
-        raise UsageError(f"--out: {out} is a directory")
+    _check_out(out)
+    if args.connect is not None and (why := reachable(args.connect)) is not None:
+        raise UsageError(f"--connect: no router accepts connections at {args.connect} ({why})")
     shown = _Progress()
     where = "in one process" if args.inproc else "one process per agent"
     print(f"swarm: {s.name}: {len(s.beacons)} beacons, {len(s.robots)} robots, {scn.n_ticks(s)} ticks of {s.dt} s, seed {s.seed}, {where}", file=sys.stderr)
@@ -124,10 +135,33 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
         shown.close()
     print(f"recording: {result.path}")
     print(_summary_table(Path(result.path), result))
+    if result.rejected:
+        print(f"swarm: warning: the world rejected {result.rejected} messages impossible for the protocol "
+              "(dropped and recorded as control/rejected; the run went on)", file=sys.stderr)
+    problems = result.problems()
+    for problem in problems:
+        print(f"swarm: {problem}", file=sys.stderr)
     if result.stopped == "signal":
         print("swarm: stopped by signal; the recording holds the ticks done so far", file=sys.stderr)
-        return 130
-    return 0 if result.stopped == "completed" and not result.failures else 1
+        return EXIT_SIGNAL
+    return EXIT_FAILED if problems else 0
+
+
+def _check_out(out: Path) -> None:
+    """Refuse an ``--out`` the recorder could not write, before any process starts."""
+    if out.exists() and not out.is_file():
+        raise UsageError(f"--out: {out} exists and is not a regular file")
+    parent = out.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UsageError(f"--out: {out}: {parent} is not a directory")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "ab"):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--out: cannot write {out}: {exc.strerror or exc}") from None
 
 
 def _demo(args: argparse.Namespace) -> int:

@@ -6,7 +6,7 @@ from agents import scenario as scn
 from agents.world import clock as clock_module
 from agents.world.clock import Clock
 from bus import keys
-from bus.codec import decode
+from bus.codec import decode, encode
 from bus.messages import Hello
 from launcher.scenarios import demo
 
@@ -28,6 +28,8 @@ class Recorder:
     def declare_alive(self, *args, **kwargs):
         pass
 
+    malformed = 0
+
     def decode(self, payload, message_type, key="?"):
         return decode(payload, message_type)
 
@@ -39,7 +41,7 @@ def test_an_agent_silent_for_resend_s_gets_its_row_and_reading_again():
     c = Clock(s, t, now=lambda: wall[0])
     c.start()
     for agent in scn.agent_ids(s):
-        c.take(keys.key(t.run, keys.HELLO, agent), b"{}")
+        c.take(keys.key(t.run, keys.HELLO, agent), encode(Hello(sim_ns=0, id=agent, kind="robot", pid=1)))
     c.poll()  # tick 0 is out: every agent expected
     first = [(k, n, m) for k, n, m in t.published if k in (keys.SENSE, keys.LINKS)]
     assert first and c.outstanding

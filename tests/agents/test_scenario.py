@@ -98,7 +98,7 @@ BAD = [
     ("probability > 1", edit("p = 0.1", "p = 1.5"), "radio.loss.p", "<= 1.0"),
     ("negative duplicate", edit("latency = 1", "latency = 1\nduplicate = -0.1"), "radio.duplicate", ">= 0.0"),
     ("negative variance", edit("variance = 0.0001", "variance = -1.0"), "beacons[0].variance", ">= 0.0"),
-    ("zero dt", edit("dt = 0.1", "dt = 0"), "dt", "> 0.0"),
+    ("zero dt", edit("dt = 0.1", "dt = 0"), "dt", ">= 1e-06"),  # MIN_DT: time is integer ns
     ("negative duration", edit("duration = 2.0", "duration = -3"), "duration", "> 0.0"),
     ("duration under a tick", edit("duration = 2.0", "duration = 0.05"), "duration", "shorter than one tick"),
     ("negative latency", edit("latency = 1", "latency = -1"), "radio.latency", ">= 0"),

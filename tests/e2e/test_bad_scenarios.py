@@ -92,3 +92,81 @@ def test_coverage_bases_are_valid():
 def test_missing_scenario_file(swarm, tmp_path):
     result = swarm.run("run", str(tmp_path / "nope.toml"), timeout=60)
     assert result.returncode == 2 and "nope.toml" in result.stderr
+
+
+# --------------------------------------------------------------------------- bounds (issue 11)
+# The hostile tester's inputs: each refused before any process starts, exit 2, file and key named,
+# in seconds (process start-up included; the loader's own part is milliseconds).
+
+import math  # noqa: E402 - the bounds' section of the file
+import time  # noqa: E402
+
+
+def _star(n: int) -> str:
+    """A simple ``n``-vertex mission around (0.5, 0.5) holding every position of BASE."""
+    angles = [2 * math.pi * (i + 0.5) / n for i in range(n)]
+    radii = [0.5 + 0.2 * ((i * 7919) % 101) / 100 for i in range(n)]  # 0.5 .. 0.7, deterministic
+    points = ", ".join(f"[{0.5 + r * math.cos(a)!r}, {0.5 + r * math.sin(a)!r}]" for a, r in zip(angles, radii))
+    return f"mission = [{points}]\n"
+
+
+def _beacons(n: int) -> str:
+    return 'name = "bad"\nbeacons = [' + ", ".join(f'{{id = "b{i}", position = [0.5, 0.5]}}' for i in range(n)) + "]\n"
+
+
+PARTITION_BACKWARDS = "[[radio.partitions]]\nstart = 2.0\nend = 1.0\ngroups = [[\"r1\"]]\n"
+
+BOUNDS = [
+    ("id_of_100000_chars", BASE.replace('id = "b1"', 'id = "' + "b" * 100_000 + '"'), "beacons[0].id", "length <= 64"),
+    ("name_of_a_million_chars", BASE.replace('name = "bad"', 'name = "' + "n" * 10**6 + '"'), "name", "length <= 64"),
+    ("a_million_agents", _beacons(10**6), "MiB of TOML", "more than the 4 MiB a scenario may be"),  # ~32 MiB: unread
+    ("5000_agents", _beacons(5000), "beacons", "a run holds at most 4096 agents"),  # counted before any is built
+    ("duration_1e300", "duration = 1e300\n" + BASE, "duration", "<= 1000000000.0"),
+    ("dt_1e-12", "dt = 1e-12\n" + BASE, "dt", ">= 1e-06"),
+    ("dt_1e10", "dt = 1e10\nduration = 1e10\n" + BASE, "dt", "<= 1000000000.0"),
+    ("10^8_ticks", "dt = 1e-6\nduration = 100.0\n" + BASE, "duration", "100000000 ticks, more than 1e+07"),
+    ("array_100000_deep", BASE + "[coverage]\nobstacles = " + "[" * 100_000 + "]" * 100_000 + "\n", "coverage.obstacles", "nested more than 32 deep"),
+    ("dotted_key_100000_parts", BASE + ".".join(["a"] * 100_000) + " = 1\n", "line 15", "more than 8 parts"),
+    # A valid 6000-vertex mission is accepted (quickly): the refusal is the partition's, checked after it.
+    ("mission_of_6000_vertices_passes", _star(6000) + BASE + PARTITION_BACKWARDS, "radio.partitions[0].end", "must be after start"),
+    ("mission_far_away", "mission = [[0, 0], [1e300, 0], [0, 1e300]]\n" + BASE, "mission[1][0]", "must be within +-1e+06 m"),
+]
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("name, text, key, reason", BOUNDS, ids=[c[0] for c in BOUNDS])
+def test_bounds_refused_fast_exit_2_naming_file_and_key(swarm, tmp_path, name, text, key, reason):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    out = tmp_path / "never.mcap"
+    start = time.monotonic()
+    result = swarm.run("run", str(path), "--out", str(out), timeout=60)
+    elapsed = time.monotonic() - start
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert str(path) in result.stderr and key in result.stderr and reason in result.stderr, result.stderr[-2000:]
+    assert "Traceback" not in result.stderr and len(result.stderr) < 2000  # no value quoted whole
+    assert not re.search(r"^tick \d+/\d+", result.stderr, re.M) and not out.exists()
+    assert elapsed < 20, elapsed  # start-up and a refusal; before, some took 65-87 s
+
+
+def test_the_bounds_bases_are_valid():
+    """The 6000-vertex case is refused only for its partition: without it, it loads."""
+    from agents.scenario.load import loads
+
+    assert len(loads(_star(6000) + BASE).mission) == 6000
+    assert len(loads(_beacons(4096)).beacons) == 4096
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("option, value, reason", [
+    ("--duration", "1e300", "--duration: must be a positive number of seconds, at most 1e+09"),
+    ("--seed", str(2**64), "--seed: must be an integer from 0 to 9223372036854775807"),
+    ("--duration", "1e8", "duration: 100000000.0 s of 0.1 s ticks is 1000000000 ticks, more than 1e+07"),
+])
+def test_overrides_out_of_bounds_exit_2(swarm, tmp_path, option, value, reason):
+    path = tmp_path / "ok.toml"
+    path.write_text(BASE)
+    out = tmp_path / "never.mcap"
+    result = swarm.run("run", str(path), option, value, "--out", str(out), timeout=60)
+    assert result.returncode == 2 and reason in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr and not out.exists()

@@ -27,8 +27,9 @@ def make(struct: type, **given) -> bytes:
     return codec.encode(struct(**given))
 
 
-def synthetic(path):
-    """10 ticks, 10 radio messages (7 delivered, 3 dropped), 4 robot states with known errors."""
+def synthetic(path, latency=0):
+    """10 ticks, 10 radio messages (7 delivered, 3 dropped), 4 robot states with known errors;
+    each delivered copy falls due ``latency`` ticks after it was sent."""
     k = lambda kind, name=None: keys.key(RUN, kind, name)  # noqa: E731
     rows = []
     for pid, (name, kind) in enumerate([("world", "world"), ("b1", "beacon"), ("b2", "beacon"), ("r1", "robot")]):
@@ -39,7 +40,7 @@ def synthetic(path):
         rows.append((k(keys.RADIO, "b1"), tick * S, make(messages.Radio, sim_ns=tick * S, src="b1", seq=tick,
                                                         tick=tick, dst="*", body=body)))
     rows.append((k(keys.RADIO, "b1"), 9 * S, b"\xffgarbage"))
-    delivered = [("b1", seq, 1, seq) for seq in (0, 1, 2, 4, 5, 7, 9)]
+    delivered = [("b1", seq, 1, seq + latency) for seq in (0, 1, 2, 4, 5, 7, 9)]
     dropped = [("b1", 3, "loss"), ("b1", 6, "loss"), ("b1", 8, "out_of_range")]
     rows.append((k(keys.CHANNEL, "r1"), 9 * S, make(messages.ChannelReport, sim_ns=9 * S, tick=9, receiver="r1",
                                                     delivered=delivered, dropped=dropped)))
@@ -66,6 +67,13 @@ def synthetic(path):
             # wall clock from 1 s to 3 s over the run
             writer.add(key, sim, 10**9 + round(2 * 10**9 * i / (len(rows) - 1)), data)
     return rows
+
+
+def test_a_copy_falling_due_after_the_last_tick_is_not_counted_delivered(tmp_path):
+    path = tmp_path / "late.mcap"
+    synthetic(path, latency=3)  # the copies of seq 7 and 9 fall due at ticks 10 and 12; the last is 9
+    s = summarize(path)
+    assert s["radio"] == {"sent": 10, "delivered": 5, "dropped": {"after_end": 2, "loss": 2, "out_of_range": 1}}
 
 
 def test_summary_of_known_content(tmp_path):

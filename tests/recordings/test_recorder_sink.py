@@ -16,10 +16,14 @@ def stats(process, published):
     return codec.encode(messages.Stats(sim_ns=0, process=process, published=published))
 
 
+def hello(name):
+    return codec.encode(messages.Hello(sim_ns=0, id=name, kind="robot", pid=1))
+
+
 def test_stop_waits_for_every_hello_and_every_published_count():
     c = Completeness(RUN)
     for name in ("a", "b", "c"):
-        c.observe(k(keys.HELLO, name), b"{}")
+        c.observe(k(keys.HELLO, name), hello(name))
     c.observe(k(keys.CONTROL, "stop"), b"{}")
     assert c.stop_requested and c.missing_stats() == ["a", "b", "c"]
     c.observe(k(keys.STATS, "a"), stats("a", {k(keys.RADIO, "a"): 3}))
@@ -57,3 +61,15 @@ def test_log_time_is_sim_ns_and_malformed_payloads_are_kept(tmp_path):
     assert [r.sim_ns for r in got] == [500, 500, 500, 500, 700]
     assert got[1].data == b"\x00garbage"
     assert [r.sequence for r in got] == [1, 2, 3, 4, 5]
+
+
+def test_a_hello_or_stats_not_of_the_process_its_key_names_is_rejected():
+    c = Completeness(RUN)
+    c.observe(k(keys.HELLO, "a"), hello("a"))
+    c.observe(k(keys.HELLO, "zz"), b"garbage")  # would hold the stop open for a process that never was
+    c.observe(k(keys.HELLO, "yy"), hello("a"))
+    c.observe(k(keys.STATS, "a"), stats("b", {}))  # another's Stats cannot stand for a's
+    assert c.rejected == 3
+    assert c.missing_stats() == ["a"]
+    c.observe(k(keys.STATS, "a"), stats("a", {}))
+    assert c.missing_stats() == [] and c.complete({})
