@@ -30,7 +30,8 @@ def _inspect(args: argparse.Namespace) -> int:
 
     from recordings.digest import digest
     from recordings.errors import RecordingError
-    from recordings.inspect import check, format_check, format_summary, summarize
+    from recordings.check import check, format_check
+    from recordings.inspect import format_summary, summarize
 
     path = Path(args.file)
     if args.check and args.digest:

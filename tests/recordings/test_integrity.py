@@ -30,7 +30,7 @@ from agents import scenario as sc
 from launcher.cli import main as swarm
 from recordings import reader
 from recordings.errors import CorruptRecording, RecordingError
-from recordings.inspect import check
+from recordings.check import check
 from recordings.recover import recover
 from recordings.writer import RecordingWriter
 
