@@ -60,12 +60,6 @@ def endpoint_of(connect: str | Link) -> str:
     return connect.endpoint if isinstance(connect, Link) else connect
 
 
-def _user(process: str) -> str:
-    # Agent ids and role names live in one namespace of user names: "world" the role vs an agent
-    # called "world" must not share an identity.
-    return f"sys.{process}" if process in (LAUNCHER, WORLD, RECORDER, OBSERVER) or process.startswith("router") else f"agent.{process}"
-
-
 class Access:
     """The identities of one run and the ACL its routers enforce.
 
@@ -76,8 +70,10 @@ class Access:
         self.run = run
         self.agents = list(agents)
         self.routers = list(routers)
-        names = [LAUNCHER, WORLD, RECORDER, OBSERVER, *self.routers, *self.agents]
-        self._passwords = {_user(n): secrets.token_urlsafe(24) for n in names}
+        # Roles and agents get user names in two namespaces: an agent called "observer" or
+        # "router1" is not the role of that name.
+        self._roles = {name: f"sys.{name}" for name in (LAUNCHER, WORLD, RECORDER, OBSERVER, *self.routers)}
+        self._passwords = {user: secrets.token_urlsafe(24) for user in (*self._roles.values(), *map(self.agent_user, self.agents))}
         self._joiners = [f"join.{k}" for k in range(joiners)]
         self._passwords.update({u: secrets.token_urlsafe(24) for u in self._joiners})
         self._next_joiner = 0
@@ -85,9 +81,23 @@ class Access:
         #: (user/password authentication is one-way: the connecting side proves who it is).
         self.router_zid = f"{1 + secrets.randbelow(15):x}{secrets.token_hex(15)}"  # Zenoh refuses a leading 0
 
-    def link(self, endpoint: str, process: str) -> Link:
-        """The credentials of ``process`` (a role or an agent id known at the start) at ``endpoint``."""
-        user = _user(process)
+    @staticmethod
+    def agent_user(agent: str) -> str:
+        """The user name of agent ``agent``."""
+        return f"agent.{agent}"
+
+    def role_user(self, role: str) -> str:
+        """The user name of ``role`` (launcher, world, recorder, observer or an extra router)."""
+        return self._roles[role]
+
+    def link(self, endpoint: str, role: str) -> Link:
+        """The credentials of ``role`` (launcher, world, recorder, observer, an extra router) at ``endpoint``."""
+        user = self.role_user(role)
+        return Link(endpoint, user, self._passwords[user])
+
+    def agent_link(self, endpoint: str, agent: str) -> Link:
+        """The credentials of agent ``agent`` (one known at the start) at ``endpoint``."""
+        user = self.agent_user(agent)
         return Link(endpoint, user, self._passwords[user])
 
     def joiner(self, endpoint: str) -> Link:
@@ -97,6 +107,11 @@ class Access:
         user = self._joiners[self._next_joiner]
         self._next_joiner += 1
         return Link(endpoint, user, self._passwords[user])
+
+    @property
+    def joiner_users(self) -> list[str]:
+        """The user names of the pool of identities for agents that join at run time."""
+        return list(self._joiners)
 
     def dictionary(self) -> str:
         """The routers' ``user:password`` dictionary (one line per identity)."""
@@ -183,13 +198,13 @@ def acl(access: Access) -> dict[str, Any]:
         """Bus.flush_to_recorder: query the recorder's queryable, hear of it, get its reply."""
         return [_rule(rule_id, ["query"], ["ingress"], [ack]), _rule(f"{rule_id}.reply", ["reply", "declare_queryable"], ["egress"], [ack])]
 
-    grant("launcher", [_user(LAUNCHER)], [
+    grant("launcher", [access.role_user(LAUNCHER)], [
         _writes("launcher.says", [keys.key(run, keys.HELLO, LAUNCHER), keys.key(run, keys.STATS, LAUNCHER),
                                   *(keys.key(run, keys.CONTROL, verb) for verb in keys.CONTROL_VERBS[LAUNCHER])]),
         *_reads("launcher.hears", [keys.key(run, keys.CLOCK), keys.wildcard(run, keys.JOIN), keys.wildcard(run, keys.CONTROL)]),
         *_watches("launcher.watches", [alive]),
     ])
-    grant("world", [_user(WORLD)], [
+    grant("world", [access.role_user(WORLD)], [
         _writes("world.says", [keys.key(run, keys.CLOCK), *(keys.wildcard(run, kind) for kind in (keys.SENSE, keys.TRUTH, keys.LINKS, keys.LEAVE, keys.JOIN)),
                                keys.key(run, keys.HELLO, WORLD), keys.key(run, keys.STATS, WORLD),
                                *(keys.key(run, keys.CONTROL, verb) for verb in keys.CONTROL_VERBS[WORLD])]),
@@ -198,32 +213,32 @@ def acl(access: Access) -> dict[str, Any]:
         _alive("world.alive", keys.key(run, keys.ALIVE, WORLD)),
         *flush("world.flush"),
     ])
-    grant("recorder", [_user(RECORDER)], [
+    grant("recorder", [access.role_user(RECORDER)], [
         *_reads("recorder.hears", [f"{p}/**"]),
         _rule("recorder.acks", ["declare_queryable", "query", "reply"], ["ingress", "egress"], [ack]),
         _alive("recorder.alive", keys.key(run, keys.ALIVE, RECORDER)),
     ])
-    grant("observer", [_user(OBSERVER)], [*_reads("observer.hears", [f"{p}/**"]), *_watches("observer.watches", [alive])])
+    grant("observer", [access.role_user(OBSERVER)], [*_reads("observer.hears", [f"{p}/**"]), *_watches("observer.watches", [alive])])
     if access.routers:
-        grant("routers", [_user(r) for r in access.routers], [_rule("routers.all", _ALL, ["ingress", "egress"], [f"{p}/**"])])
+        grant("routers", [access.role_user(r) for r in access.routers], [_rule("routers.all", _ALL, ["ingress", "egress"], [f"{p}/**"])])
     # A router linked to the main one knows it by its Zenoh id (it did not authenticate to us).
     grant("main-router", None, [_rule("main-router.all", _ALL, ["ingress", "egress"], [f"{p}/**"])], zids=[access.router_zid])
     for agent in access.agents:
-        grant(f"agent.{agent}", [_user(agent)], [
-            _writes(f"{agent}.says", _publishes(run, agent)),
-            *_reads(f"{agent}.hears", _hears(run, agent)),
-            _alive(f"{agent}.alive", keys.key(run, keys.ALIVE, agent)),
+        grant(f"agent.{agent}", [access.agent_user(agent)], [
+            _writes(f"agent.{agent}.says", _publishes(run, agent)),
+            *_reads(f"agent.{agent}.hears", _hears(run, agent)),
+            _alive(f"agent.{agent}.alive", keys.key(run, keys.ALIVE, agent)),
         ])
-    agents = [_user(a) for a in access.agents] + access._joiners
+    agents = [access.agent_user(a) for a in access.agents] + access.joiner_users
     if agents:
         grant("agents", agents, [
             *_watches("agents.watch-world", [keys.key(run, keys.ALIVE, WORLD)]),
             *flush("agents.flush"),
         ])
-    if access._joiners:
+    if access.joiner_users:
         known = [LAUNCHER, WORLD, RECORDER, OBSERVER, *access.routers, *access.agents]
         private = [k for name in known for k in _private(run, name)]
-        grant("joiners", access._joiners, [
+        grant("joiners", access.joiner_users, [
             _writes("joiners.says", _publishes(run, "*")),
             *_reads("joiners.hears", _hears(run, "*")),
             _alive("joiners.alive", keys.wildcard(run, keys.ALIVE)),

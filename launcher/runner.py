@@ -243,8 +243,11 @@ def execute(
     access = acl.Access(run, agents, routers=extra, joiners=joiners) if secure and connect is None else None
     settings = access.router_settings() if access is not None else None
 
-    def link(where: str, process: str) -> str | acl.Link:
-        return access.link(where, process) if access is not None else where
+    def link(where: str, role: str) -> str | acl.Link:
+        return access.link(where, role) if access is not None else where
+
+    def agent_link(where: str, agent: str) -> str | acl.Link:
+        return access.agent_link(where, agent) if access is not None else where
 
     controls: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     dropped: list[tuple[str, str]] = []
@@ -350,7 +353,7 @@ def execute(
                     break
                 for _ in range(min(len(pending), BATCH - (len(started) - up))):
                     agent = pending.pop(0)
-                    supervisor.start(agent, AGENT_TARGET, connect=link(router_of[agent], agent), run=run, s=s, agent=agent)
+                    supervisor.start(agent, AGENT_TARGET, connect=agent_link(router_of[agent], agent), run=run, s=s, agent=agent)
                     started.append(agent)
                 time.sleep(0.005)
             with lock:

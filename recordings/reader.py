@@ -58,10 +58,10 @@ from mcap.summary import Summary
 
 from bus import codec
 from bus.messages import Radio, decode_body
+from recordings.chunked import MAGIC
 from recordings.errors import CorruptRecording, Damaged, RecordingError
 from recordings.writer import kind_of, message_type
 
-MAGIC = b"\x89MCAP0\r\n"
 #: Opcode and body length, in front of every record.
 _PREFIX = struct.Struct("<BQ")
 #: The footer record: prefix, summary start, summary offset start, summary CRC.

@@ -6,38 +6,15 @@ from agents import scenario as scn
 from agents.world import clock as clock_module
 from agents.world.clock import Clock
 from bus import keys
-from bus.codec import decode, encode
+from bus.codec import encode
 from bus.messages import Hello
 from launcher.scenarios import demo
 
 
-class Recorder:
-    """A transport that keeps what is published (and decodes like the real ones)."""
-
-    run = "test"
-
-    def __init__(self) -> None:
-        self.published: list[tuple[str, str | None, object]] = []
-
-    def publish(self, kind, name, message):
-        self.published.append((kind, name, message))
-
-    def subscribe(self, *args, **kwargs):
-        pass
-
-    def declare_alive(self, *args, **kwargs):
-        pass
-
-    malformed = 0
-
-    def decode(self, payload, message_type, key="?"):
-        return decode(payload, message_type)
-
-
-def test_an_agent_silent_for_resend_s_gets_its_row_and_reading_again():
+def test_an_agent_silent_for_resend_s_gets_its_row_and_reading_again(transport):
     s = scn.with_behaviours(demo())
     wall = [0.0]
-    t = Recorder()
+    t = transport
     c = Clock(s, t, now=lambda: wall[0])
     c.start()
     for agent in scn.agent_ids(s):

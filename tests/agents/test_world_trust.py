@@ -9,43 +9,17 @@ from __future__ import annotations
 from agents import scenario as scn
 from agents.world.clock import Clock
 from bus import keys
-from bus.codec import decode, encode
+from bus.codec import encode
 from bus.messages import Control, Done, Hello
 from launcher.scenarios import demo
 
 
-class Transport:
-    """Keeps what the clock publishes; decodes like the real transports."""
-
-    run = "trust"
-
-    def __init__(self) -> None:
-        self.published: list[tuple[str, str | None, object]] = []
-        self.malformed = 0
-
-    def publish(self, kind, name, message):
-        self.published.append((kind, name, message))
-
-    def subscribe(self, *args, **kwargs):
-        pass
-
-    def declare_alive(self, *args, **kwargs):
-        pass
-
-    def decode(self, payload, message_type, key="?"):
-        try:
-            return decode(payload, message_type)
-        except Exception:
-            self.malformed += 1
-            return None
-
-    def rejected(self) -> list[Control]:
-        return [m for kind, verb, m in self.published if kind == keys.CONTROL and verb == "rejected"]
+def rejected(t) -> list[Control]:
+    return [m for kind, verb, m in t.published if kind == keys.CONTROL and verb == "rejected"]
 
 
-def started() -> tuple[Clock, Transport, list[str]]:
+def started(t) -> tuple[Clock, object, list[str]]:
     s = scn.with_behaviours(demo())
-    t = Transport()
     c = Clock(s, t)
     c.start()
     agents = scn.agent_ids(s)
@@ -56,22 +30,22 @@ def started() -> tuple[Clock, Transport, list[str]]:
     return c, t, agents
 
 
-def done(c: Clock, t: Transport, on: str, message: Done) -> None:
+def done(c: Clock, t, on: str, message: Done) -> None:
     c.take(keys.key(t.run, keys.DONE, on), encode(message))
 
 
-def test_a_done_on_another_agents_key_or_for_a_tick_not_played_is_rejected():
-    c, t, _ = started()
+def test_a_done_on_another_agents_key_or_for_a_tick_not_played_is_rejected(transport):
+    c, t, _ = started(transport)
     done(c, t, "r1", Done(sim_ns=0, tick=0, agent="r2", actuation=(9.0, 9.0)))
     done(c, t, "r1", Done(sim_ns=0, tick=7, agent="r1", actuation=(9.0, 9.0)))
     done(c, t, "ghost", Done(sim_ns=0, tick=0, agent="ghost"))
-    assert c.rejected == 3 and len(t.rejected()) == 3 and t.malformed == 3
+    assert c.rejected == 3 and len(rejected(t)) == 3 and t.malformed == 3
     assert "r1" in c.outstanding and "r1" not in c.done  # nothing of it was taken
-    assert {m.process for m in t.rejected()} == {"r1", "ghost"}
+    assert {m.process for m in rejected(t)} == {"r1", "ghost"}
 
 
-def test_a_done_listing_transmissions_never_made_cannot_stall_the_receivers():
-    c, t, _ = started()
+def test_a_done_listing_transmissions_never_made_cannot_stall_the_receivers(transport):
+    c, t, _ = started(transport)
     done(c, t, "b1", Done(sim_ns=0, tick=0, agent="b1", sent=[(10_000, "*")]))  # seq 0 is next
     done(c, t, "b1", Done(sim_ns=0, tick=0, agent="b1", sent=[(0, "*"), (2, "r1")]))  # a gap
     assert c.rejected == 2 and "b1" in c.outstanding
@@ -80,8 +54,8 @@ def test_a_done_listing_transmissions_never_made_cannot_stall_the_receivers():
     assert c.seq_of["b1"] == 1
 
 
-def test_a_second_different_done_is_rejected_and_a_verbatim_repeat_is_not():
-    c, t, _ = started()
+def test_a_second_different_done_is_rejected_and_a_verbatim_repeat_is_not(transport):
+    c, t, _ = started(transport)
     real = Done(sim_ns=0, tick=0, agent="r1", actuation=(1.0, 1.0))
     done(c, t, "r1", real)
     done(c, t, "r1", real)  # a repeat: nothing new, nothing wrong
@@ -90,9 +64,9 @@ def test_a_second_different_done_is_rejected_and_a_verbatim_repeat_is_not():
     assert c.rejected == 1 and c.done["r1"] == real
 
 
-def test_a_hello_that_is_not_the_agents_own_does_not_count():
+def test_a_hello_that_is_not_the_agents_own_does_not_count(transport):
     s = scn.with_behaviours(demo())
-    t = Transport()
+    t = transport
     c = Clock(s, t)
     c.start()
     c.take(keys.key(t.run, keys.HELLO, "r1"), b"garbage")

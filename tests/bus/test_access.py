@@ -13,7 +13,7 @@ from bus import access as acl
 from bus import keys, session
 
 RUN = "acl-s1-0badcafe"
-AGENTS = ["b1", "r1"]
+AGENTS = ["b1", "r1", "observer"]  # an agent may be called like a role: it is not that role
 
 
 def _open(connect, timeout_ms: int = 2000) -> zenoh.Session:
@@ -48,7 +48,8 @@ class Heard:
 def run():
     access = acl.Access(RUN, AGENTS)
     with session.router(access=access.router_settings()) as endpoint:
-        sessions = {name: _open(access.link(endpoint, name)) for name in ("recorder", "world", "launcher", *AGENTS)}
+        sessions = {name: _open(access.link(endpoint, name)) for name in ("recorder", "world", "launcher")}
+        sessions.update({name: _open(access.agent_link(endpoint, name)) for name in AGENTS})
         recorded = Heard(sessions["recorder"], keys.wildcard(RUN))
         time.sleep(0.3)  # let the subscriptions reach the publishers (writer-side filtering)
         yield access, endpoint, sessions, recorded
@@ -74,7 +75,7 @@ def test_a_client_without_the_runs_credentials_cannot_connect(run):
     with pytest.raises(zenoh.ZError):
         _open(endpoint)  # anonymous
     with pytest.raises(zenoh.ZError):
-        _open(acl.Link(endpoint, access.link(endpoint, "b1").user, "not-the-password"))
+        _open(acl.Link(endpoint, access.agent_link(endpoint, "b1").user, "not-the-password"))
     with pytest.raises(zenoh.ZError):
         _open(acl.Link(endpoint, "agent.intruder", "guess"))
 
@@ -162,6 +163,17 @@ def test_the_observer_reads_everything_and_writes_nothing(run, tmp_path):
 
 def test_no_secret_is_in_the_credentials_repr_or_the_acl():
     access = acl.Access(RUN, AGENTS)
-    link = access.link("tcp/127.0.0.1:1", "b1")
+    link = access.agent_link("tcp/127.0.0.1:1", "b1")
     assert link.password and link.password not in repr(link) and link.password not in str(link)
     assert link.password not in json.dumps(acl.acl(access))
+
+
+def test_an_agent_called_like_a_role_has_an_agents_rights_only(run):
+    _, _, sessions, recorded = run
+    agent = sessions["observer"]
+    forged = [keys.key(RUN, keys.DONE, "b1"), keys.key(RUN, keys.CONTROL, "stop")]
+    assert _said(recorded, agent, forged, keys.key(RUN, keys.DONE, "observer")) == []
+    snoop = Heard(agent, keys.wildcard(RUN, keys.TRUTH))
+    time.sleep(0.3)
+    sessions["world"].put(keys.key(RUN, keys.TRUTH, "b1"), b"{}")
+    assert recorded.wait_for(keys.key(RUN, keys.TRUTH, "b1")) and snoop.keys == []
