@@ -58,13 +58,19 @@ def relative_key(key: str) -> str:
     return parts[2] if len(parts) == 3 and parts[0] == "swarm" else key
 
 
-def digest_of(messages: Iterable[tuple[int, str, bytes]], run_metadata: dict[str, str] | None = None,
-              attachments: dict[str, bytes] | None = None) -> str:
-    """Hex SHA-256 of ``(sim_ns, key, payload)`` triples in canonical order plus metadata."""
+def canonical_entries(messages: Iterable[tuple[int, str, bytes]]) -> list[tuple[int, str, bytes]]:
+    """``(sim_ns, key below the run prefix, canonical payload)`` of every message, in the
+    digest's order: what :func:`digest_of` hashes (and what ``swarm verify`` compares)."""
     entries = sorted((sim_ns, relative_key(key), canonical_payload(data)) for sim_ns, key, data in messages)
     # The world's resend of a row or reading that went unanswered (agents.world.clock.RESEND_S)
     # is the same message again: a verbatim repeat of those counts once (any other repeat counts).
-    entries = [e for i, e in enumerate(entries) if not (i and e == entries[i - 1] and e[1].split("/", 1)[0] in RESENT)]
+    return [e for i, e in enumerate(entries) if not (i and e == entries[i - 1] and e[1].split("/", 1)[0] in RESENT)]
+
+
+def digest_of(messages: Iterable[tuple[int, str, bytes]], run_metadata: dict[str, str] | None = None,
+              attachments: dict[str, bytes] | None = None) -> str:
+    """Hex SHA-256 of ``(sim_ns, key, payload)`` triples in canonical order plus metadata."""
+    entries = canonical_entries(messages)
     sha = hashlib.sha256()
     for sim_ns, key, payload in entries:
         sha.update(f"{sim_ns}\t{key}\t{len(payload)}\t".encode())

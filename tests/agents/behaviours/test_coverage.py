@@ -251,6 +251,10 @@ def test_a_grid_density_file_is_sensed_and_travels_inside_the_recording(tmp_path
     recorded = truths(path)
     end = np.asarray(recorded[("r3", scn.n_ticks(s))])
     assert 0.1 <= end[0] <= 0.3 and 0.7 <= end[1] <= 0.9
+    # swarm verify runs it again from the recording alone (the file restored from it)
+    from launcher.verify import verify
+
+    assert verify(path)["identical"]
 
 
 def test_a_moving_bump_is_followed_by_the_gradient(tmp_path):
