@@ -121,6 +121,7 @@ def summarize(path: Path) -> dict[str, Any]:
         "messages": sum(topics.values()),
         "malformed": malformed,
         "ticks": len(ticks),
+        "last_tick": max(ticks, default=0),
         "sim_seconds": sim_seconds,
         "wall_seconds": wall_seconds,
         "rtf": sim_seconds / wall_seconds if wall_seconds > 0 else None,
@@ -153,9 +154,14 @@ def format_summary(s: dict[str, Any]) -> str:
     dropped = ", ".join(f"{k} {n}" for k, n in radio["dropped"].items()) or "none"
     lines = [
         f"file           {s['file']}",
-        f"agents         {len(s['agents'])} ({', '.join(f'{k} {n}' for k, n in sorted(kinds.items()))})",
+        # The same figures, with the same labels, as swarm run's summary: agents are beacons +
+        # robots (the world, launcher and recorder are processes, not agents); ticks are the
+        # ticks run, 1..last (tick 0 is the start, announced too).
+        f"agents         {kinds['beacon'] + kinds['robot']} (beacons + robots: {kinds['beacon']} + {kinds['robot']}); "
+        f"processes {len(s['agents'])} ({', '.join(f'{k} {n}' for k, n in sorted(kinds.items()))})",
         f"joined / left  {len(s['lifecycle']['joined'])} / {len(s['lifecycle']['left'])}",
-        f"ticks          {s['ticks']}   sim {s['sim_seconds']:.3f} s   wall {s['wall_seconds']:.3f} s   rtf {_fmt(s['rtf'], '.2f')}",
+        f"ticks          {s['last_tick']} run ({s['ticks']} announced)   sim {s['sim_seconds']:.3f} s   "
+        f"wall {s['wall_seconds']:.3f} s   rtf {_fmt(s['rtf'], '.2f')} (over the recorded wall span)",
         f"messages       {s['messages']} on {len(s['topics'])} keys ({s['malformed']} malformed)",
         f"radio          sent {radio['sent']}, delivered {radio['delivered']}, dropped: {dropped}",
         f"control plane  published {control['published']}, recorded {control['recorded']}"

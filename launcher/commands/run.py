@@ -62,11 +62,11 @@ class _Progress:
 def _summary_table(path: Path, result: Any) -> str:
     """The run's numbers, then what the recording says (``recordings.inspect.summarize``)."""
     rows = [
-        ("agents", str(result.agents)),
-        ("ticks", f"{max(result.completed_ticks, 0)} of {result.ticks}"),
+        ("agents (beacons + robots)", str(result.agents)),
+        ("ticks run", f"{max(result.completed_ticks, 0)} of {result.ticks}"),
         ("simulated s", f"{result.sim_s:.2f}"),
         ("wall s (after start-up)", f"{result.wall_s:.2f}"),
-        ("real-time factor", f"{result.rtf:.2f}"),
+        ("real-time factor (after start-up)", f"{result.rtf:.2f}"),
         ("start-up s (all alive)", f"{result.alive_s:.2f}"),
     ]
     if result.joined:

@@ -32,6 +32,12 @@ def test_demo_runs_records_and_summarizes(swarm, tmp_path):
         assert states[robot] == list(range(21))  # one estimate per tick, in order
     for line in ("agents", "ticks", "real-time factor", "radio sent / delivered"):
         assert line in result.stdout
+    # The run's summary and swarm inspect's give one figure each, under one definition.
+    shown = swarm.run("inspect", str(out))
+    assert re.search(rf"agents \(beacons \+ robots\)\s+{len(agents)}\n", result.stdout)
+    assert re.search(r"ticks run\s+20 of 20\n", result.stdout)
+    assert f"agents         {len(agents)} (beacons + robots: 4 + 2)" in shown.stdout
+    assert "ticks          20 run (21 announced)" in shown.stdout
 
 
 def test_demo_default_output_goes_to_out_folder(swarm, tmp_path):

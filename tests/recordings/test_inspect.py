@@ -82,7 +82,7 @@ def test_summary_of_known_content(tmp_path):
     s = summarize(path)
     assert s["agents"] == [{"id": "b1", "kind": "beacon", "behaviour": "", "pid": 1001}, {"id": "b2", "kind": "beacon", "behaviour": "", "pid": 1002},
                            {"id": "r1", "kind": "robot", "behaviour": "", "pid": 1003}, {"id": "world", "kind": "world", "behaviour": "", "pid": 1000}]
-    assert s["ticks"] == 10
+    assert s["ticks"] == 10 and s["last_tick"] == 9
     assert s["sim_seconds"] == pytest.approx(0.9)
     assert s["wall_seconds"] == pytest.approx(2.0)
     assert s["rtf"] == pytest.approx(0.45)
