@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from launcher.commands.arguments import endpoint, positive_float, reachable, seed
 from launcher.errors import UsageError
+from launcher.progress import TickProgress
 
 #: ``swarm run``/``demo`` exit codes (documented in the README): 0 the run completed cleanly,
 #: 1 it ran but something failed (a process crashed or was dropped as stalled, the recorder died
@@ -37,26 +38,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("scenario", type=Path, help="scenario TOML file")
     _common(run)
     run.set_defaults(func=_run)
-
-
-class _Progress:
-    """Ticks done, on stderr: a rewritten line on a terminal, a line per 10 % otherwise."""
-
-    def __init__(self) -> None:
-        self.tty = sys.stderr.isatty()
-        self.shown = -1
-
-    def __call__(self, tick: int, last: int) -> None:
-        percent = 100 * tick // max(last, 1)
-        if self.tty:
-            print(f"\rtick {tick}/{last} ({percent}%)", end="", file=sys.stderr, flush=True)
-        elif percent // 10 > self.shown:
-            self.shown = percent // 10
-            print(f"tick {tick}/{last} ({percent}%)", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.tty:
-            print(file=sys.stderr)
 
 
 def _summary_table(path: Path, result: Any) -> str:
@@ -115,7 +96,7 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
     _check_out(out)
     if args.connect is not None and (why := reachable(args.connect)) is not None:
         raise UsageError(f"--connect: no router accepts connections at {args.connect} ({why})")
-    shown = _Progress()
+    shown = TickProgress(s.dt)
     where = "in one process" if args.inproc else "one process per agent"
     print(f"swarm: {s.name}: {len(s.beacons)} beacons, {len(s.robots)} robots, {scn.n_ticks(s)} ticks of {s.dt} s, seed {s.seed}, {where}", file=sys.stderr)
     if args.inproc and args.connect is not None:
