@@ -25,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     inner.required = True
     for name in EXPERIMENTS:
         sub = inner.add_parser(name, help=f"the {name} experiment")
-        sub.add_argument("--out", type=Path, default=Path("out") / name, help="output folder (default: out/%(prog)s)")
+        sub.add_argument("--out", type=Path, default=Path("out") / name, help=f"output folder (default: out/{name}/)")
         sub.add_argument("--seed", type=seed, default=0, help="random seed (default: 0)")
         if name == "localization":
             sub.add_argument("--runs", type=positive_int, default=100, help="Monte Carlo runs (default: 100)")

@@ -1,4 +1,5 @@
-"""``swarm inspect FILE [--json] [--digest] [--check]``: summarize or validate a recording."""
+"""``swarm inspect FILE [--json] [--digest] [--check] [--scenario]``: summarize or validate a recording,
+or print the scenario it was recorded from."""
 
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--json", action="store_true", help="print one JSON object")
     group.add_argument("--digest", action="store_true", help="print only the content digest")
+    group.add_argument("--scenario", action="store_true",
+                       help="print the scenario TOML attached to the recording (replayable with `swarm run`)")
     parser.add_argument("--check", action="store_true",
                         help="validate every record, chunk CRC, index and the summary; list every problem "
                              "(exit code 0: intact, 2: damaged)")
@@ -25,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _inspect(args: argparse.Namespace) -> int:
     """Print the summary (``--json``: one JSON object; ``--digest``: only the content digest;
-    ``--check``: the integrity report)."""
+    ``--check``: the integrity report; ``--scenario``: the attached scenario TOML)."""
     import json
 
     from recordings.digest import digest
@@ -36,7 +39,12 @@ def _inspect(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if args.check and args.digest:
         raise UsageError("--check and --digest cannot be combined")
+    if args.check and args.scenario:
+        raise UsageError("--check and --scenario cannot be combined")
     try:
+        if args.scenario:
+            print(_scenario_toml(path), end="")
+            return 0
         if args.check:
             result = check(path)
             print(json.dumps(result, indent=2) if args.json else format_check(result))
@@ -52,3 +60,16 @@ def _inspect(args: argparse.Namespace) -> int:
         raise UsageError(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
     return 0
+
+
+def _scenario_toml(path: Path) -> str:
+    """The recording's ``scenario.toml`` attachment (``UsageError`` if it has none)."""
+    from agents.scenario.canonical import SCENARIO_ATTACHMENT
+    from recordings.reader import attachments
+
+    attached = attachments(path)
+    if SCENARIO_ATTACHMENT not in attached:
+        names = ", ".join(sorted(attached)) or "none"
+        raise UsageError(f"{path}: the recording has no {SCENARIO_ATTACHMENT} attachment "
+                         f"(its attachments: {names}); was it written by `swarm run`?")
+    return attached[SCENARIO_ATTACHMENT].decode("utf-8")

@@ -1,15 +1,24 @@
-"""``swarm recover BROKEN.mcap -o FIXED.mcap``: rebuild a file whose writer was killed."""
+"""``swarm recover BROKEN.mcap -o FIXED.mcap``: rebuild a file whose writer was killed.
+
+Exit code 0: something was recovered; 1: not one message was; 2: bad input.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from launcher.errors import UsageError
 
+#: Exit code when not one message could be recovered (the output file is still written).
+EXIT_NOTHING = 1
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("recover", help="recover every intact chunk of a truncated or damaged MCAP file")
+    parser = subparsers.add_parser("recover", help="recover every intact chunk of a truncated or damaged MCAP file",
+                                   description="Recover every intact chunk of a truncated or damaged MCAP file "
+                                               "(exit code 0: messages recovered, 1: none could be, 2: bad input).")
     parser.add_argument("file", type=Path, help="truncated or damaged MCAP file")
     parser.add_argument("-o", "--output", type=Path, required=True, help="recovered MCAP file to write")
     parser.set_defaults(func=_recover)
@@ -34,6 +43,9 @@ def _recover(args: argparse.Namespace) -> int:
           f"from {broken} into {fixed}; {tail}")
     for line in _losses(result):
         print(line)
+    if not result["messages"]:
+        print(f"swarm recover: no message could be recovered from {broken}", file=sys.stderr)
+        return EXIT_NOTHING
     return 0
 
 

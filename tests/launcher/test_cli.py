@@ -1,11 +1,19 @@
 """The ``swarm`` CLI: subcommands listed, bad arguments give exit code 2 and no traceback."""
 
+import ast
+import importlib
 import subprocess
 import sys
+import tomllib
+import types
+from pathlib import Path
 
 import pytest
 
-from launcher.cli import COMMAND_MODULES, main
+import launcher.cli
+from launcher.cli import FIRST_COMMANDS, command_modules, main
+
+COMMANDS_DIR = Path(launcher.cli.__file__).parent / "commands"
 
 
 def swarm(*argv: str) -> subprocess.CompletedProcess:
@@ -17,9 +25,104 @@ def swarm(*argv: str) -> subprocess.CompletedProcess:
 def test_help_lists_every_subcommand():
     result = swarm("--help")
     assert result.returncode == 0
-    for name in ("demo", "run", "inspect", "recover", "experiment", "bench"):
+    for name in ("demo", "run", "inspect", "recover", "experiment", "bench", "scenarios"):
         assert name in result.stdout
-    assert len(COMMAND_MODULES) == 5
+
+
+def _defines_register(path: Path) -> bool:
+    tree = ast.parse(path.read_text())
+    return any(isinstance(node, ast.FunctionDef) and node.name == "register" for node in tree.body)
+
+
+def test_commands_are_every_module_of_the_package_that_defines_register():
+    found = command_modules()
+    in_folder = {f"launcher.commands.{p.stem}" for p in COMMANDS_DIR.glob("*.py")
+                 if not p.name.startswith("_") and _defines_register(p)}
+    assert set(found) == in_folder
+    assert "launcher.commands.arguments" not in found  # no register: a helper, not a command
+    names = [m.rsplit(".", 1)[1] for m in found]
+    assert names[: len(FIRST_COMMANDS)] == list(FIRST_COMMANDS)
+    assert names[len(FIRST_COMMANDS):] == sorted(names[len(FIRST_COMMANDS):])
+    assert "scenarios" in names
+
+
+def _with_extra_modules(monkeypatch, extra: dict[str, types.ModuleType | Exception]) -> None:
+    """Pretend the package also holds ``extra`` (a module, or the error importing it raises)."""
+    import pkgutil
+
+    real_iter, real_import = pkgutil.iter_modules, importlib.import_module
+
+    def iter_modules(path=None, prefix=""):
+        yield from real_iter(path, prefix)
+        if path is not None and str(COMMANDS_DIR) in [str(p) for p in path]:
+            for name in extra:
+                yield pkgutil.ModuleInfo(None, prefix + name, False)
+
+    def import_module(name, package=None):
+        short = name.rsplit(".", 1)[-1]
+        if name.startswith("launcher.commands.") and short in extra:
+            if isinstance(extra[short], Exception):
+                raise extra[short]
+            return extra[short]
+        return real_import(name, package)
+
+    monkeypatch.setattr(pkgutil, "iter_modules", iter_modules)
+    monkeypatch.setattr(launcher.cli.importlib, "import_module", import_module)
+
+
+def test_a_module_dropped_into_the_package_is_a_command(monkeypatch, capsys):
+    def register(subparsers):
+        sub = subparsers.add_parser("aaa_hello", help="say hello")
+        sub.set_defaults(func=lambda args: print("hello from a dropped-in command") or 0)
+
+    dropped = types.ModuleType("launcher.commands.aaa_hello")
+    dropped.register = register
+    helper = types.ModuleType("launcher.commands.aaa_helper")  # no register: skipped
+    _with_extra_modules(monkeypatch, {"aaa_hello": dropped, "aaa_helper": helper})
+    found = command_modules()
+    assert "launcher.commands.aaa_hello" in found and "launcher.commands.aaa_helper" not in found
+    # after the fixed ones, alphabetically
+    assert found.index("launcher.commands.aaa_hello") == len(FIRST_COMMANDS)
+    assert main(["aaa_hello"]) == 0
+    assert "hello from a dropped-in command" in capsys.readouterr().out
+
+
+def test_a_command_module_that_fails_to_import_is_not_skipped(monkeypatch):
+    _with_extra_modules(monkeypatch, {"broken": ImportError("No module named 'nonexistent'")})
+    with pytest.raises(ImportError, match="nonexistent"):
+        command_modules()
+
+
+def test_help_imports_nothing_heavy():
+    code = ("import sys, launcher.cli\n"
+            "launcher.cli.build_parser()\n"
+            "heavy = [m for m in ('numpy', 'scipy', 'zenoh', 'mcap', 'matplotlib', 'msgspec', 'agents', 'recordings') "
+            "if m in sys.modules]\n"
+            "print(','.join(heavy))\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == ""
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    pyproject = tomllib.loads((COMMANDS_DIR.parent.parent / "pyproject.toml").read_text())
+    assert capsys.readouterr().out == f"beaconswarm {pyproject['project']['version']}\n"
+    result = swarm("--version")
+    assert result.returncode == 0 and result.stdout.startswith("beaconswarm ")
+
+
+def test_version_falls_back_to_pyproject(monkeypatch):
+    from importlib import metadata
+
+    def missing(name):
+        raise metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(metadata, "version", missing)
+    pyproject = tomllib.loads((COMMANDS_DIR.parent.parent / "pyproject.toml").read_text())
+    assert launcher.cli.version() == pyproject["project"]["version"]
 
 
 @pytest.mark.parametrize(
@@ -45,3 +148,71 @@ def test_user_error_in_handler_is_exit_2(tmp_path, capsys):
     assert main(["run", str(missing)]) == 2
     err = capsys.readouterr().err
     assert "nope.toml" in err
+
+
+# --------------------------------------------------------------------------- inspect, recover, experiment
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    import agents.scenario
+    import launcher.inproc
+    import launcher.scenarios
+
+    path = tmp_path_factory.mktemp("rec") / "r.mcap"
+    launcher.inproc.execute_inproc(agents.scenario.with_overrides(launcher.scenarios.demo(), duration=1.0), path)
+    return path
+
+
+def test_inspect_scenario_prints_the_attached_toml(recording, capsys):
+    import agents.scenario
+    import launcher.scenarios
+
+    assert main(["inspect", "--scenario", str(recording)]) == 0
+    out = capsys.readouterr().out
+    expected = agents.scenario.with_overrides(launcher.scenarios.demo(), duration=1.0)
+    assert agents.scenario.loads(out.encode(), source="stdout") == expected
+    assert out.encode() == agents.scenario.to_toml_bytes(expected)
+
+
+def test_inspect_scenario_without_the_attachment_is_exit_2(tmp_path, capsys):
+    from mcap.writer import Writer
+
+    bare = tmp_path / "bare.mcap"
+    with open(bare, "wb") as f:
+        writer = Writer(f)
+        writer.start(profile="", library="test")
+        writer.finish()
+    assert main(["inspect", "--scenario", str(bare)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "bare.mcap" in captured.err and "scenario.toml" in captured.err and "Traceback" not in captured.err
+
+
+@pytest.mark.parametrize("other", ["--json", "--digest", "--check"])
+def test_inspect_scenario_is_exclusive(recording, capsys, other):
+    try:
+        code = main(["inspect", "--scenario", other, str(recording)])
+    except SystemExit as exc:  # argparse's mutually exclusive group
+        code = exc.code
+    assert code == 2
+    assert "--scenario" in capsys.readouterr().err
+
+
+def test_recover_of_nothing_is_exit_1(recording, tmp_path, capsys):
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(recording.read_bytes()[:100])
+    assert main(["recover", str(cut), "-o", str(tmp_path / "fixed.mcap")]) == 1
+    captured = capsys.readouterr()
+    assert "recovered 0 messages" in captured.out and "no message" in captured.err
+    assert main(["recover", str(recording), "-o", str(tmp_path / "whole.mcap")]) == 0
+
+
+@pytest.mark.parametrize("experiment", ["localization", "deployment", "coverage"])
+def test_experiment_help_shows_the_real_default_out(experiment, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["experiment", experiment, "--help"])
+    assert exc.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+    assert f"(default: out/{experiment}/)" in out
+    assert "out/swarm" not in out
