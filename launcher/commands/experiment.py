@@ -33,9 +33,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    import contextlib
+    import sys
+    import time
+
     module = importlib.import_module(EXPERIMENTS[args.experiment])
     options = {"runs": args.runs} if args.experiment == "localization" else {}
-    metrics = module.run(out=args.out, seed=args.seed, **options)
+    what = f"swarm experiment {args.experiment} (seed {args.seed}) into {args.out}/"
+    started = time.monotonic()
+    if sys.stderr.isatty():  # a spinner with the elapsed time; a plain line otherwise (logs, CI)
+        from rich.console import Console
+
+        working = Console(file=sys.stderr).status(f"{what}: running")
+    else:
+        print(f"{what}: running", file=sys.stderr, flush=True)
+        working = contextlib.nullcontext()
+    with working:
+        metrics = module.run(out=args.out, seed=args.seed, **options)
     print(module.format_table(metrics))
-    print(f"metrics and figures written to {args.out}/")
+    figures = sorted(Path(args.out).glob("*.png"))
+    print(f"metrics: {Path(args.out) / 'metrics.json'}")
+    print(f"figures ({len(figures)}): " + (", ".join(str(f) for f in figures) or "none"))
+    print(f"done in {time.monotonic() - started:.1f} s", file=sys.stderr)
     return 0

@@ -216,3 +216,13 @@ def test_experiment_help_shows_the_real_default_out(experiment, capsys):
     out = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
     assert f"(default: out/{experiment}/)" in out
     assert "out/swarm" not in out
+
+
+def test_an_experiment_says_what_it_runs_and_lists_every_figure_it_wrote(tmp_path, capsys):
+    out = tmp_path / "loc"
+    assert main(["experiment", "localization", "--runs", "2", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert f"swarm experiment localization (seed 0) into {out}/: running" in captured.err
+    written = sorted(out.glob("*.png"))
+    assert written and f"figures ({len(written)}): " + ", ".join(str(f) for f in written) in captured.out
+    assert f"metrics: {out / 'metrics.json'}" in captured.out and (out / "metrics.json").is_file()
