@@ -37,6 +37,18 @@ def _position_errors(states: dict[tuple[str, int], list[float]], truths: dict[tu
     return [math.hypot(pose[0] - truths[k][0], pose[1] - truths[k][1]) for k, pose in states.items() if k in truths]
 
 
+def _per_robot(states: dict[tuple[str, int], list[float]], truths: dict[tuple[str, int], tuple],
+               updates: Counter[str], known: dict[str, int]) -> dict[str, dict[str, Any]]:
+    """Per robot: RMSE and max error of its estimate against truth, fixes fused, beacons known."""
+    out = {}
+    for robot in sorted({agent for agent, _ in states}):
+        mine = {k: v for k, v in states.items() if k[0] == robot}
+        errors = _position_errors(mine, truths)
+        out[robot] = {"samples": len(errors), "rmse": math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else None,
+                      "max_error": max(errors) if errors else None, "updates": updates[robot], "beacons_known": known.get(robot, 0)}
+    return out
+
+
 def summarize(path: Path) -> dict[str, Any]:
     """The summary of the recording at ``path`` (see the module docstring); JSON-ready."""
     topics: Counter[str] = Counter()
@@ -47,6 +59,8 @@ def summarize(path: Path) -> dict[str, Any]:
     dropped: Counter[str] = Counter()
     published: Counter[str] = Counter()
     states: dict[tuple[str, int], list[float]] = {}
+    updates: Counter[str] = Counter()  # ToTal fixes fused, per robot
+    known: dict[str, int] = {}  # most beacon positions a robot held
     truths: dict[tuple[str, int], tuple] = {}
     triples: list[tuple[int, str, bytes]] = []
     joined: list[dict[str, Any]] = []
@@ -99,6 +113,8 @@ def summarize(path: Path) -> dict[str, Any]:
         elif isinstance(message, messages.State):
             if message.kind == "robot":
                 states[(message.id, message.sim_ns)] = message.pose
+                updates[message.id] += bool(message.updated)
+                known[message.id] = max(known.get(message.id, 0), message.known_beacons)
         elif isinstance(message, messages.Truth):
             truths[(message.id, message.sim_ns)] = message.pose
     # A message that falls due after the run's last tick never reached its receiver's behaviour:
@@ -135,6 +151,7 @@ def summarize(path: Path) -> dict[str, Any]:
             "samples": len(errors),
             "rmse": math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else None,
             "max_error": max(errors) if errors else None,
+            "robots": _per_robot(states, truths, updates, known),
         },
         "deployment": deploy.result() if deploy is not None else None,
         "coverage": cover.result() if cover is not None else None,
@@ -168,6 +185,9 @@ def format_summary(s: dict[str, Any]) -> str:
         + (f", missing {sum(control['missing'].values())}" if control["missing"] else ""),
         f"localization   rmse {_fmt(loc['rmse'])} m, max error {_fmt(loc['max_error'])} m over {loc['samples']} states",
     ]
+    for robot, r in loc.get("robots", {}).items():
+        lines.append(f"  {robot:<12} rmse {_fmt(r['rmse'])} m, max {_fmt(r['max_error'])} m, {r['updates']} fixes fused, "
+                     f"{r['beacons_known']} beacons known")
     if s.get("deployment") is not None:
         lines += deployment.format_lines(s["deployment"])
     if s.get("coverage") is not None:

@@ -95,6 +95,10 @@ def test_summary_of_known_content(tmp_path):
     assert s["localization"]["samples"] == 4
     assert s["localization"]["rmse"] == pytest.approx(math.sqrt((25 + 0 + 1 + 4) / 4))
     assert s["localization"]["max_error"] == pytest.approx(5.0)
+    r1 = s["localization"]["robots"]["r1"]  # per robot, the same figures (b2 is a beacon: no row)
+    assert list(s["localization"]["robots"]) == ["r1"] and r1["samples"] == 4
+    assert r1["rmse"] == pytest.approx(s["localization"]["rmse"]) and r1["max_error"] == pytest.approx(5.0)
+    assert r1["updates"] == 0 and r1["beacons_known"] == 0
     assert s["digest"] == digest(path)
 
 
