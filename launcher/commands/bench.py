@@ -1,4 +1,4 @@
-"""``swarm bench {localization,deployment,coverage,swarm}``: benchmarks.
+"""``swarm bench {localization,deployment,coverage,swarm,replay}``: benchmarks.
 
 A benchmark prints ratios measured side by side in one run (never a timed test). Each bench
 module exposes ``run(**options) -> dict`` and ``format_table(result) -> str``.
@@ -17,6 +17,7 @@ BENCHES = {
     "deployment": "launcher.bench_deployment",
     "coverage": "launcher.bench_coverage",
     "swarm": "launcher.bench_swarm",
+    "replay": "launcher.bench_replay",
 }
 
 
