@@ -21,6 +21,8 @@ Everything a run publishes lives under ``swarm/<run>/``::
     swarm/<run>/alive/<process>      liveliness tokens                            (not recorded)
     swarm/<run>/ack/recorder         the recorder's queryable: a flush barrier     (not recorded)
     swarm/<run>/viz/...              visualization (Foxglove schemas)              control plane
+    swarm/<run>/replay/clock         a replay's simulated time (swarm replay)
+    swarm/<run>/replay/control       a replay's queryable: pause, resume, seek, rate, status
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ VIZ = "viz"
 JOIN = "join"
 LEAVE = "leave"
 EVENT = "event"
+REPLAY = "replay"
 
 #: Who publishes which ``control/<verb>``: the ACL lets no one else.
 CONTROL_VERBS = {

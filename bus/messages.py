@@ -329,6 +329,12 @@ class Control(msgspec.Struct, frozen=True):
     detail: str = ""
 
 
+class ReplayClock(msgspec.Struct, frozen=True):
+    """``replay/clock``: the simulated time a ``swarm replay`` has reached (before its messages)."""
+
+    sim_ns: int
+
+
 _BY_KIND: dict[str, type[msgspec.Struct]] = {
     keys.HELLO: Hello,
     keys.CLOCK: Tick,
@@ -344,6 +350,7 @@ _BY_KIND: dict[str, type[msgspec.Struct]] = {
     keys.JOIN: Join,
     keys.LEAVE: Leave,
     keys.EVENT: Event,
+    keys.REPLAY: ReplayClock,
 }
 
 

@@ -31,11 +31,12 @@ import msgspec
 import zenoh
 
 from bus import codec, keys
+from bus.messages import ReplayClock
 from recordings.errors import RecordingError
 from recordings.reader import Record, records
 
 #: The kind under ``swarm/<run>/`` of the player's own keys (``replay/clock``, ``replay/control``).
-REPLAY = "replay"
+REPLAY = keys.REPLAY
 #: Wall seconds the player waits, in all, for its publishers to learn of matching subscribers
 #: before the first put (a client's put before that is dropped: see ``bus.session._await_matching``).
 MATCHING_S = 1.0
@@ -44,12 +45,6 @@ FLUSH_S = 2.0
 #: Longest single wait of the pacing loop, in wall seconds (a control query wakes it anyway).
 _TICK_S = 0.25
 VERBS = ("pause", "resume", "seek", "rate", "status")
-
-
-class ReplayClock(msgspec.Struct, frozen=True):
-    """``swarm/<run>/replay/clock``: the simulated time the replay has reached."""
-
-    sim_ns: int
 
 
 class Status(msgspec.Struct):

@@ -41,6 +41,7 @@ def samples():
         ),
         keys.LEAVE: messages.Leave(sim_ns=300, tick=3, id="r1"),
         keys.EVENT: messages.Event(sim_ns=300, tick=3, agent="b1", kind="placed", data={"position": [0.25, 0.5], "beacon": "b1.1"}),
+        keys.REPLAY: messages.ReplayClock(sim_ns=300),
     }
 
 
