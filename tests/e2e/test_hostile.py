@@ -160,8 +160,9 @@ def test_sigkill_of_the_launcher_leaves_no_process_and_a_finished_file(swarm, sm
     out = tmp_path / "orphaned.mcap"
     process = swarm.start("run", str(small_scenario), "--duration", "60", "--realtime", "--out", str(out))
     lines: list[str] = []
+    config: Path | None = None
     try:
-        _observer_config(process, lines)
+        config = _observer_config(process, lines)
         _drain(process, lines)
         deadline = time.monotonic() + 60
         while len(swarm.processes(process.pid)) < 8 and time.monotonic() < deadline:  # launcher, forkserver, tracker, 5 agents...
@@ -176,6 +177,8 @@ def test_sigkill_of_the_launcher_leaves_no_process_and_a_finished_file(swarm, sm
             process.kill()
         for pid in swarm.processes(process.pid):
             os.kill(pid, signal.SIGKILL)
+        if config is not None:  # a killed launcher cannot remove its credentials file (its router died with it)
+            config.unlink(missing_ok=True)
     assert left == [], f"alive 5 s after the launcher's SIGKILL: {left}"
     summary = reader.metadata(out)["recorder"]  # a seeking reader opens it: the file is finished
     assert summary["stopped_by"] == "SIGTERM"
