@@ -33,6 +33,7 @@ import numpy as np
 
 from bus import channel, keys
 from bus.channel import Decision, Link
+from bus.transport import reject_counted
 from bus.messages import (
     ChannelReport,
     Done,
@@ -259,9 +260,7 @@ class AgentCore:
         return False
 
     def _reject(self, key: str, why: str) -> None:
-        """Drop a message impossible for the protocol (counted with the malformed ones, logged)."""
-        self.transport.malformed += 1
-        print(f"[{self.me}] rejected a message on {key}: {why}", file=sys.stderr, flush=True)
+        reject_counted(self.transport, self.me, key, why)
 
     # ------------------------------------------------------------------ ticks
 

@@ -33,6 +33,13 @@ def decode_counted(transport: Any, payload: bytes, message_type: type[T], key: s
         return None
 
 
+def reject_counted(transport: Any, who: str, key: str, why: str) -> None:
+    """Drop a message impossible for the protocol: counted with the malformed ones on
+    ``transport.malformed`` and logged to stderr naming the process (``who``), key and reason."""
+    transport.malformed += 1
+    print(f"[{who}] rejected a message on {key}: {why}", file=sys.stderr, flush=True)
+
+
 class Transport(Protocol):
     """One process's view of a run."""
 

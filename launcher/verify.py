@@ -22,10 +22,9 @@ from launcher.errors import UsageError
 from recordings import digest, reader
 
 
-def recorded_scenario(path: Path, workdir: Path) -> scn.Scenario:
-    """The scenario attached to the recording at ``path``; a density file it names is restored
-    from the recording into ``workdir`` (the path it was recorded under may not exist here)."""
-    attached = reader.attachments(path)
+def recorded_scenario(path: Path, attached: dict[str, bytes], workdir: Path) -> scn.Scenario:
+    """The scenario among the recording's ``attached`` files (``path`` names it in errors); a
+    density file it names is restored into ``workdir`` (its recorded path may not exist here)."""
     text = attached.get(SCENARIO_ATTACHMENT)
     if text is None:
         raise UsageError(f"{path}: the recording has no {SCENARIO_ATTACHMENT} attachment: it cannot be run again")
@@ -106,7 +105,7 @@ def verify(path: Path, seed: int | None = None) -> dict[str, Any]:
     meta = reader.metadata(path)
     attached = reader.attachments(path)
     with tempfile.TemporaryDirectory(prefix="swarm-verify-") as tmp:
-        s = scn.with_overrides(recorded_scenario(path, Path(tmp)), seed=seed)
+        s = scn.with_overrides(recorded_scenario(path, attached, Path(tmp)), seed=seed)
         again = Path(tmp) / "again.mcap"
         execute_inproc(s, again)
         rerun = [(r.sim_ns, r.key, r.data) for r in reader.records(again)]

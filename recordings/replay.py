@@ -35,8 +35,6 @@ from bus.messages import ReplayClock
 from recordings.errors import RecordingError
 from recordings.reader import Record, records
 
-#: The kind under ``swarm/<run>/`` of the player's own keys (``replay/clock``, ``replay/control``).
-REPLAY = keys.REPLAY
 #: Wall seconds the player waits, in all, for its publishers to learn of matching subscribers
 #: before the first put (a client's put before that is dropped: see ``bus.session._await_matching``).
 MATCHING_S = 1.0
@@ -175,7 +173,7 @@ class Player:
         self._finished = False
         self._stopped = False
         self._anchor: tuple[float, int] | None = None  # (wall, sim_ns) the pacing counts from
-        self._clock_key = keys.key(run_id, REPLAY, "clock")
+        self._clock_key = keys.key(run_id, keys.REPLAY, "clock")
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._queryable: Any = None
         #: Wall seconds of the last :meth:`run` once its publishers were declared and matched, to the
@@ -258,7 +256,7 @@ class Player:
     # -- publishing (the calling thread) -------------------------------------------------
     def run(self) -> int:
         """Publish until the plan is done (never with ``loop``) or :meth:`stop`; the number sent."""
-        self._queryable = self.session.declare_queryable(keys.key(self.run_id, REPLAY, "control"), self._on_query)
+        self._queryable = self.session.declare_queryable(keys.key(self.run_id, keys.REPLAY, "control"), self._on_query)
         try:
             self._declare()
             started = time.monotonic()

@@ -22,7 +22,6 @@ tick ``idle``. Beacon spawns beyond the deployment budget are refused (``control
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -31,6 +30,7 @@ import msgspec
 from agents import scenario as scn
 from agents.world import World
 from bus import keys
+from bus.transport import reject_counted
 from bus.messages import Control, Done, Hello, Join, Leave, Spawn, Stats, Tick
 
 #: Wall seconds the world waits for one tick's ``Done`` messages before declaring the laggards stalled.
@@ -163,8 +163,7 @@ class Clock:
     def _reject(self, agent: str, key: str, why: str) -> None:
         """Drop a message impossible for the protocol: counted, logged, recorded (``control/rejected``)."""
         self.rejected += 1
-        self.t.malformed += 1
-        print(f"[world] rejected a message on {key}: {why}", file=sys.stderr, flush=True)
+        reject_counted(self.t, "world", key, why)
         self._control("rejected", agent, f"{key}: {why}")
 
     def vanished(self, agent: str) -> None:

@@ -101,12 +101,12 @@ def control(where: str, run: str, verb: str, value: float | None = None,
     import msgspec
 
     from bus import keys, session
-    from recordings.replay import REPLAY, Control
+    from recordings.replay import Control
 
     why = reachable(where)
     if why is not None:
         raise UsageError(f"--control: nothing accepts connections at {where} ({why})")
-    key = keys.key(run, REPLAY, "control")
+    key = keys.key(run, keys.REPLAY, "control")
     with session.client(where) as s:
         for reply in s.get(key, payload=msgspec.json.encode(Control(verb, value)), timeout=timeout):
             if reply.ok is not None:

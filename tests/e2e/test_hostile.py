@@ -23,10 +23,6 @@ from bus import codec, keys, messages, session
 from recordings import digest, reader
 
 
-def _digest(path: Path) -> str:
-    return digest.digest(path)
-
-
 def _observer_config(process, lines: list[str], timeout: float = 60.0) -> Path:
     """Read the run's stderr until it names the observer's config (keeping every line)."""
     deadline = time.monotonic() + timeout
@@ -106,7 +102,7 @@ def test_rogue_clients_neither_read_stop_steer_nor_stall_a_run(swarm, small_scen
     err = "".join(lines)
     assert process.returncode == 0, err
     assert swarm.wait_no_processes(process.pid) == []
-    assert _digest(out) == _digest(small_run)  # as if nobody had been there
+    assert digest.digest(out) == digest.digest(small_run)  # as if nobody had been there
     assert not config.exists(), "the observer's credentials outlive the run"
     summary = reader.metadata(out)["recorder"]
     assert summary["complete"] == "true" and summary["stopped_by"] == "control/stop"
@@ -150,8 +146,8 @@ def test_two_runs_of_one_scenario_on_one_router_stay_apart(swarm, small_scenario
         for process in (a, b):
             _, err = process.communicate(timeout=180)
             assert process.returncode == 0, err
-    solo = _digest(small_run)
-    assert _digest(tmp_path / "a.mcap") == solo and _digest(tmp_path / "b.mcap") == solo
+    solo = digest.digest(small_run)
+    assert digest.digest(tmp_path / "a.mcap") == solo and digest.digest(tmp_path / "b.mcap") == solo
     runs = {reader.metadata(tmp_path / n)["run"]["run"] for n in ("a.mcap", "b.mcap")}
     assert len(runs) == 2  # the nonce keeps their key spaces apart
 
