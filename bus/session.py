@@ -21,7 +21,7 @@ import zenoh
 
 from bus import codec, keys
 from bus.access import Link, dictionary_file, endpoint_of
-from bus.transport import decode_counted
+from bus.transport import T, decode_counted
 
 #: Wall ms a client keeps trying to reach its router (it may still be coming up).
 CONNECT_TIMEOUT_MS = 30000

@@ -30,14 +30,12 @@ seeds 1..2 for 20 s. A multi-process run that fails is reported in the result, n
 
 from __future__ import annotations
 
-import contextlib
 import math
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
 import msgspec
 import numpy as np
@@ -45,6 +43,7 @@ import numpy as np
 from agents import scenario as scn
 from agents.coverage import bench as library_bench
 from agents.coverage.simulate import first_all_visited, simulate
+from launcher.progress import Steps
 from launcher.scenarios import example
 
 #: The swarm part: robots, radio range (m), Bernoulli loss, simulated seconds (full / quick).
@@ -66,49 +65,6 @@ MERGE_TARGET = 0.6
 
 
 # --------------------------------------------------------------------------- progress (stderr)
-
-
-class _Progress:
-    """Progress on stderr: a rich bar per run when rich is importable, plain lines otherwise."""
-
-    def __init__(self) -> None:
-        self._rich: Any = None
-        try:
-            from rich.console import Console
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-            self._rich = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                                  TimeElapsedColumn(), console=Console(stderr=True), transient=True)
-        except ImportError:
-            pass
-
-    def __enter__(self) -> _Progress:
-        if self._rich is not None:
-            self._rich.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._rich is not None:
-            self._rich.stop()
-
-    def note(self, text: str) -> None:
-        if self._rich is not None:
-            self._rich.console.print(f"[dim]bench coverage:[/dim] {text}", highlight=False)
-        else:
-            print(f"bench coverage: {text}", file=sys.stderr, flush=True)
-
-    @contextlib.contextmanager
-    def task(self, description: str, total: int) -> Iterator[Callable[[int, int], None]]:
-        """A callback ``(done, total)`` for the task's duration (a run's ``progress``)."""
-        if self._rich is None:
-            self.note(description)
-            yield lambda done, total: None
-            return
-        task = self._rich.add_task(description, total=total)
-        try:
-            yield lambda done, total: self._rich.update(task, completed=done, total=total)
-        finally:
-            self._rich.remove_task(task)
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -246,7 +202,7 @@ def _record(result: Any, ticks: int) -> dict[str, Any]:
     return out
 
 
-def _run(name: str, execute: Callable[..., Any], s: scn.Scenario, out: Path, progress: _Progress) -> dict[str, Any]:
+def _run(name: str, execute: Callable[..., Any], s: scn.Scenario, out: Path, progress: Steps) -> dict[str, Any]:
     """One run of ``s`` with ``execute``; its error (a failed run or recording) instead of raising."""
     ticks = scn.n_ticks(s)
     try:
@@ -257,7 +213,7 @@ def _run(name: str, execute: Callable[..., Any], s: scn.Scenario, out: Path, pro
         return {"error": f"{type(exc).__name__}: {exc}"}
 
 
-def swarm(quick: bool, progress: _Progress) -> dict[str, Any]:
+def swarm(quick: bool, progress: Steps) -> dict[str, Any]:
     """The swarm part (module docstring): over processes and in one process, same seed."""
     from launcher import runner
     from launcher.inproc import execute_inproc
@@ -282,7 +238,7 @@ def swarm(quick: bool, progress: _Progress) -> dict[str, Any]:
     return out
 
 
-def merging(quick: bool, progress: _Progress) -> dict[str, Any]:
+def merging(quick: bool, progress: Steps) -> dict[str, Any]:
     """Merging pays (module docstring): all-visited times with and without merging, runtime and library."""
     from launcher.inproc import execute_inproc
 
@@ -325,7 +281,7 @@ def merging(quick: bool, progress: _Progress) -> dict[str, Any]:
 
 def run(quick: bool = False) -> dict[str, Any]:
     """All three parts (module docstring); JSON-ready."""
-    with _Progress() as progress:
+    with Steps("bench coverage") as progress:
         progress.note("library: agents.coverage.bench")
         bench = library_bench.run(quick=quick)
         iterations = STEP_ITERATIONS_QUICK if quick else STEP_ITERATIONS

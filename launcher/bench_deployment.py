@@ -22,6 +22,7 @@ from typing import Any
 
 from agents.deployment import bench as design_bench
 from agents.deployment.growth import Config, grow
+from launcher.progress import run_progress
 from launcher.scenarios import example
 
 
@@ -53,7 +54,8 @@ def growth(quick: bool = False) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         runs = [("inproc", execute_inproc)] + ([] if quick else [("processes", runner.execute)])
         for name, execute in runs:
-            result = execute(s, Path(tmp) / f"{name}.mcap")
+            with run_progress(s.dt, f"bench deployment: deploy.toml, {name}") as shown:
+                result = execute(s, Path(tmp) / f"{name}.mcap", progress=shown)
             summary = inspect.summarize(Path(result.path))
             out[name] = {
                 "wall_s": result.wall_s, "sim_s": summary["sim_seconds"], "rtf": summary["sim_seconds"] / result.wall_s,

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from agents import scenario as scn
+from launcher.progress import run_progress
 
 #: Beacons per unit area of the bench's mission (one per 0.25 m^2 cell) and the radio/sensor range.
 CELL_M = 0.5
@@ -105,13 +106,16 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
             from launcher.inproc import execute_inproc
             from recordings.digest import digest
 
-            one = execute_inproc(s, Path(tmp) / "inproc.mcap")
+            with run_progress(s.dt, f"bench swarm: {result['agents']} agents in one process") as shown:
+                one = execute_inproc(s, Path(tmp) / "inproc.mcap", progress=shown)
             result["inproc"] = {"wall_s": one.wall_s, "rtf": one.rtf, "alive_s": one.alive_s, "stopped": one.stopped,
                                 "digest": digest(Path(one.path))}
         out = Path(tmp) / "bench.mcap"
         # Memory is sampled once every agent is up (sessions open, subscriptions declared).
         agent_ids = set(scn.agent_ids(s, "beacon") + scn.agent_ids(s, "robot"))
-        outcome = runner.execute(s, out, routers=routers, on_started=lambda pids: _sample_memory(result, pids, agent_ids))
+        with run_progress(s.dt, f"bench swarm: {result['agents']} agent processes") as shown:
+            outcome = runner.execute(s, out, routers=routers, on_started=lambda pids: _sample_memory(result, pids, agent_ids),
+                                     progress=shown, on_phase=shown.phase)
         result.update(
             routers=outcome.routers,
             startup=outcome.startup,
@@ -125,7 +129,9 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
         )
         if access:
             # The same run without authentication and ACL: what access control costs.
-            open_run = runner.execute(s, Path(tmp) / "open.mcap", routers=routers, secure=False)
+            with run_progress(s.dt, f"bench swarm: {result['agents']} agent processes, no access control") as shown:
+                open_run = runner.execute(s, Path(tmp) / "open.mcap", routers=routers, secure=False, progress=shown,
+                                          on_phase=shown.phase)
             result["open"] = {"rtf": open_run.rtf, "wall_s": open_run.wall_s, "alive_s": open_run.alive_s, "stopped": open_run.stopped}
             result["access_rtf_ratio"] = outcome.rtf / open_run.rtf if open_run.rtf > 0 else float("nan")
         if inproc:

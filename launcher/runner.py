@@ -196,6 +196,8 @@ def execute(
     routers: int | None = None,
     nonce: str | None = None,
     secure: bool = True,
+    live: int | None = None,
+    on_phase: Callable[[str, int, int], None] | None = None,
 ) -> RunResult:
     """Run scenario ``s`` to completion (or until SIGINT/SIGTERM), recording to ``out``.
 
@@ -206,6 +208,10 @@ def execute(
     ``nonce``: the run id's nonce (default: a fresh one). ``secure``: the launcher's routers
     authenticate every process with its own credentials and enforce the run's ACL
     (:mod:`bus.access`); an external router (``connect``) applies its own rules.
+    ``on_phase(name, done, total)``: start-up progress (``routers``, ``recorder``, ``world``,
+    ``agents``: how many of them are up), for the eye only.
+    ``live``: serve the run to Foxglove on this port of 127.0.0.1 (:mod:`recordings.live`; 0 picks
+    a free one) as the run's observer; it enters no computation and publishes nothing.
     Raises :class:`launcher.errors.UsageError` if the run's key space is already in use there.
     """
     from bus import access as acl
@@ -249,6 +255,10 @@ def execute(
     def agent_link(where: str, agent: str) -> str | acl.Link:
         return access.agent_link(where, agent) if access is not None else where
 
+    def phase(name: str, done: int, total: int) -> None:
+        if on_phase is not None:
+            on_phase(name, done, total)
+
     controls: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     dropped: list[tuple[str, str]] = []
     rejected = 0
@@ -265,6 +275,12 @@ def execute(
                   f"observer config: {creds}", file=sys.stderr, flush=True)
         elif connect is not None:
             print(f"swarm: router {endpoint} is not this run's: its own access rules apply", file=sys.stderr, flush=True)
+        if live is not None:
+            from recordings.live import LiveView
+
+            view = stack.enter_context(LiveView(link(endpoint, acl.OBSERVER), run, port=live))
+            print(f"swarm: live view for Foxglove at {view.url} (Open connection > Foxglove WebSocket)",
+                  file=sys.stderr, flush=True)
         bus = session.Bus(zs, run, "launcher")
         alive: set[str] = set()
         lock = threading.Lock()
@@ -318,6 +334,7 @@ def execute(
             if await_alive(extra):
                 raise RuntimeError(f"routers did not come up: {', '.join(await_alive(extra, 0.0))}")
             phases["routers"] = time.monotonic() - t0
+            phase("routers", n_routers, n_routers)
             if recorder is not None:
                 supervisor.start(
                     "recorder",
@@ -331,6 +348,7 @@ def execute(
                 )
                 if await_alive(["recorder"]):
                     raise RuntimeError("the recorder did not come up (no alive/recorder token)")
+                phase("recorder", 1, 1)
             # Announced once the recorder listens, like everything the run publishes.
             bus.publish(keys.HELLO, "launcher", messages.Hello(sim_ns=0, id="launcher", kind="launcher", pid=os.getpid()))
             world_kwargs: dict[str, Any] = dict(connect=link(endpoint, acl.WORLD), run=run, s=s, realtime=realtime)
@@ -340,15 +358,20 @@ def execute(
             supervisor.start("world", WORLD_TARGET, **world_kwargs)
             if await_alive(["world"]):
                 raise RuntimeError("the world process did not come up")
+            phase("world", 1, 1)
             phases["world"] = time.monotonic() - t0 - phases["routers"] - phases["recorder"]
             # A sliding window of connecting agents: at most BATCH started but not yet alive.
             pending = list(agents)
             router_of = {agent: endpoints[i % len(endpoints)] for i, agent in enumerate(agents)}
             started: list[str] = []
             deadline = time.monotonic() + START_TIMEOUT_S + len(agents) * 0.05
+            shown_up = -1
             while time.monotonic() < deadline and not signals.flag.is_set():
                 with lock:
                     up = sum(1 for a in started if a in alive)
+                if up != shown_up:
+                    shown_up = up
+                    phase("agents", up, len(agents))
                 if not pending and up == len(started):
                     break
                 for _ in range(min(len(pending), BATCH - (len(started) - up))):

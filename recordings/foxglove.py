@@ -35,7 +35,7 @@ import json
 import math
 import os
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -216,22 +216,43 @@ class _World:
         return _entity(t, "links", lines=lines)
 
 
-class _Export:
-    def __init__(self, writer: Writer) -> None:
-        self.writer = writer
-        self.schemas = {name: writer.register_schema(name, SCHEMA_ENCODING, schema_text(name)) for name in SCHEMAS}
-        self.channels: dict[str, int] = {}
+#: Where :class:`Visuals` sends each visual message: ``emit(topic, schema, sim_ns, sequence, payload)``.
+Emit = Callable[[str, str, int, int, dict[str, Any]], None]
+
+
+class Visuals:
+    """The visual messages of a stream of recorded messages, handed to ``emit``.
+
+    Feed messages in log-time order (:meth:`feed`); a tick's scene is emitted once a later
+    message arrives or on :meth:`flush`, after every message of that tick. The export emits into
+    an MCAP writer, the live view (:mod:`recordings.live`) into Foxglove's WebSocket server.
+    """
+
+    def __init__(self, emit: Emit) -> None:
+        self.emit = emit
+        self.world = _World()
         self.counts: dict[str, int] = {}
         self.paths: dict[str, deque[dict[str, Any]]] = {}
 
+    def advance(self, sim_ns: int) -> None:
+        """Emit the pending tick's scene if ``sim_ns`` is after it (its messages are all in)."""
+        if self.world.tick is not None and sim_ns > self.world.tick.sim_ns:
+            self.flush()
+
+    def feed(self, sim_ns: int, message: Any) -> None:
+        """Update the scene with ``message`` (logged at ``sim_ns``) and emit its own visuals."""
+        self.advance(sim_ns)
+        _visual(self, self.world, sim_ns, message)
+
+    def flush(self) -> None:
+        """Emit the scene of the pending tick."""
+        if self.world.tick is not None:
+            self.add(SCENE, "foxglove.SceneUpdate", self.world.tick.sim_ns, self.world.scene(self.world.tick))
+            self.world.tick = None
+
     def add(self, topic: str, schema: str, sim_ns: int, payload: dict[str, Any]) -> None:
-        channel = self.channels.get(topic)
-        if channel is None:
-            channel = self.channels[topic] = self.writer.register_channel(topic, MESSAGE_ENCODING, self.schemas[schema])
-            self.counts[topic] = 0
-        self.counts[topic] += 1
-        data = json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
-        self.writer.add_message(channel, time_of(sim_ns), data, time_of(sim_ns), self.counts[topic])
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        self.emit(topic, schema, sim_ns, self.counts[topic], payload)
 
     def path(self, topic: str, sim_ns: int, x: float, y: float, theta: float) -> None:
         poses = self.paths.setdefault(topic, deque(maxlen=MAX_PATH))
@@ -241,6 +262,11 @@ class _Export:
     def log(self, sim_ns: int, level: int, name: str, text: str) -> None:
         self.add(LOG, "foxglove.Log", sim_ns, {"timestamp": stamp(sim_ns), "level": level, "message": text,
                                                "name": name, "file": "", "line": 0})
+
+
+def encode(payload: dict[str, Any]) -> bytes:
+    """A visual message's JSON bytes (compact; NaN and infinity are refused)."""
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
 
 
 def export(src: Path, dst: Path) -> dict[str, Any]:
@@ -272,7 +298,16 @@ def export(src: Path, dst: Path) -> dict[str, Any]:
 def _write(src: Path, stream: Any, summary: Any, meta: dict[str, dict[str, str]], attached: dict[str, bytes]) -> dict[str, Any]:
     writer = Writer(stream, compression=CompressionType.ZSTD, enable_data_crcs=True)
     writer.start(profile="", library="beaconswarm export --foxglove")
-    out = _Export(writer)
+    visual_schemas = {name: writer.register_schema(name, SCHEMA_ENCODING, schema_text(name)) for name in SCHEMAS}
+    visual_channels: dict[str, int] = {}
+
+    def emit(topic: str, schema: str, sim_ns: int, sequence: int, payload: dict[str, Any]) -> None:
+        channel = visual_channels.get(topic)
+        if channel is None:
+            channel = visual_channels[topic] = writer.register_channel(topic, MESSAGE_ENCODING, visual_schemas[schema])
+        writer.add_message(channel, time_of(sim_ns), encode(payload), time_of(sim_ns), sequence)
+
+    out = Visuals(emit)
     schema_ids: dict[int, int] = {}
     topics: dict[str, int] = {}
     for channel in sorted(summary.channels.values(), key=lambda c: c.id):
@@ -281,11 +316,9 @@ def _write(src: Path, stream: Any, summary: Any, meta: dict[str, dict[str, str]]
             schema_ids[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
         topics[channel.topic] = writer.register_channel(
             channel.topic, channel.message_encoding, schema_ids.get(channel.schema_id, 0), dict(channel.metadata))
-    world = _World()
     copied = last = 0
     for record in reader.records(src):
-        if world.tick is not None and record.sim_ns > world.tick.sim_ns:
-            _flush(out, world)
+        out.advance(record.sim_ns)  # the scene of a finished tick comes before the next tick's messages
         channel = topics.get(record.key)
         if channel is None:  # the summary lists every channel (the reader checks); defensive
             channel = topics[record.key] = writer.register_channel(record.key, MESSAGE_ENCODING, 0)
@@ -296,8 +329,8 @@ def _write(src: Path, stream: Any, summary: Any, meta: dict[str, dict[str, str]]
             message = reader.decode(record.key, record.data)
         except (ValueError, TypeError):
             continue
-        _visual(out, world, record.sim_ns, message)
-    _flush(out, world)
+        out.feed(record.sim_ns, message)
+    out.flush()
     for name, data in meta.items():
         writer.add_metadata(name, data)
     for name, data in attached.items():
@@ -308,17 +341,10 @@ def _write(src: Path, stream: Any, summary: Any, meta: dict[str, dict[str, str]]
             "duration_ns": last}
 
 
-def _flush(out: _Export, world: _World) -> None:
-    """Write the scene of the pending tick (every message of it has been read)."""
-    if world.tick is not None:
-        out.add(SCENE, "foxglove.SceneUpdate", world.tick.sim_ns, world.scene(world.tick))
-        world.tick = None
-
-
-def _visual(out: _Export, world: _World, sim_ns: int, message: Any) -> None:
+def _visual(out: Visuals, world: _World, sim_ns: int, message: Any) -> None:
     """Update the scene with ``message`` and write its own visual messages."""
     if isinstance(message, Tick):
-        _flush(out, world)  # a tick at the same simulated time as the one before
+        out.flush()  # a tick at the same simulated time as the one before
         world.tick = message
     elif isinstance(message, Hello):
         if message.kind in ("beacon", "robot"):

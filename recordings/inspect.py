@@ -160,7 +160,8 @@ def summarize(path: Path) -> dict[str, Any]:
     }
 
 
-def _fmt(value: float | None, spec: str = ".3f") -> str:
+def figure(value: float | None, spec: str = ".3f") -> str:
+    """A summary figure as text: ``spec``-formatted, "-" when there is none."""
     return "-" if value is None else format(value, spec)
 
 
@@ -178,15 +179,15 @@ def format_summary(s: dict[str, Any]) -> str:
         f"processes {len(s['agents'])} ({', '.join(f'{k} {n}' for k, n in sorted(kinds.items()))})",
         f"joined / left  {len(s['lifecycle']['joined'])} / {len(s['lifecycle']['left'])}",
         f"ticks          {s['last_tick']} run ({s['ticks']} announced)   sim {s['sim_seconds']:.3f} s   "
-        f"wall {s['wall_seconds']:.3f} s   rtf {_fmt(s['rtf'], '.2f')} (over the recorded wall span)",
+        f"wall {s['wall_seconds']:.3f} s   rtf {figure(s['rtf'], '.2f')} (over the recorded wall span)",
         f"messages       {s['messages']} on {len(s['topics'])} keys ({s['malformed']} malformed)",
         f"radio          sent {radio['sent']}, delivered {radio['delivered']}, dropped: {dropped}",
         f"control plane  published {control['published']}, recorded {control['recorded']}"
         + (f", missing {sum(control['missing'].values())}" if control["missing"] else ""),
-        f"localization   rmse {_fmt(loc['rmse'])} m, max error {_fmt(loc['max_error'])} m over {loc['samples']} states",
+        f"localization   rmse {figure(loc['rmse'])} m, max error {figure(loc['max_error'])} m over {loc['samples']} states",
     ]
     for robot, r in loc.get("robots", {}).items():
-        lines.append(f"  {robot:<12} rmse {_fmt(r['rmse'])} m, max {_fmt(r['max_error'])} m, {r['updates']} fixes fused, "
+        lines.append(f"  {robot:<12} rmse {figure(r['rmse'])} m, max {figure(r['max_error'])} m, {r['updates']} fixes fused, "
                      f"{r['beacons_known']} beacons known")
     if s.get("deployment") is not None:
         lines += deployment.format_lines(s["deployment"])

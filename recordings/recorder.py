@@ -61,6 +61,15 @@ _process = msgspec.json.Decoder(_Process)
 _MAX_TIME = (1 << 64) - 1
 
 
+def sim_ns_of(data: bytes) -> int | None:
+    """The simulated time a message carries (its ``sim_ns``), or ``None`` if it has none or is malformed."""
+    try:
+        sim_ns = _stamp.decode(data).sim_ns
+    except msgspec.DecodeError:
+        return None
+    return sim_ns if sim_ns is not None and 0 <= sim_ns <= _MAX_TIME else None
+
+
 class Completeness:
     """Bookkeeping of the stop protocol: who said hello, who sent Stats, what is still missing."""
 

@@ -191,7 +191,7 @@ def build(path: Path) -> tuple[str, dict[str, Any]]:
         ["simulated s", f"{summary['sim_seconds']:.2f}"],
         ["radio sent / delivered", f"{summary['radio']['sent']} / {summary['radio']['delivered']}"],
         ["radio dropped", ", ".join(f"{k} {n}" for k, n in summary["radio"]["dropped"].items()) or "none"],
-        ["localization RMSE / max (m)", f"{summary['localization']['rmse']} / {summary['localization']['max_error']}"],
+        ["localization RMSE / max (m)", f"{inspect.figure(summary['localization']['rmse'])} / {inspect.figure(summary['localization']['max_error'])}"],
         ["digest", summary["digest"]],
     ])
     errors = [(robot, error_figure(c, robot)) for robot in sorted(c.robots)]

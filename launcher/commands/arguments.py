@@ -35,6 +35,29 @@ def positive_float(text: str) -> float:
     return value
 
 
+def port(text: str) -> int:
+    """A TCP port number, 0 (any free port) to 65535."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 0 <= value < 65536:
+        raise argparse.ArgumentTypeError(f"expected a port number from 0 to 65535, got {value}")
+    return value
+
+
+def bindable(port: int, host: str = "127.0.0.1") -> str | None:
+    """Why a server could not listen on ``host:port`` right now (None if it could)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            return exc.strerror or str(exc)
+    return None
+
+
 #: Zenoh link protocols ``--connect`` accepts (``<protocol>/<host>:<port>``).
 PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
 

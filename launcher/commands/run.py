@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from launcher.commands.arguments import endpoint, positive_float, reachable, seed
+from launcher.commands.arguments import bindable, endpoint, port, positive_float, reachable, seed
 from launcher.errors import UsageError
 from launcher.progress import TickProgress
 
@@ -16,6 +16,8 @@ from launcher.progress import TickProgress
 #: or left an incomplete file, the world failed), 2 bad input (nothing started), 130 a signal.
 EXIT_FAILED = 1
 EXIT_SIGNAL = 130
+#: ``--live`` without a port: Foxglove's own default WebSocket port.
+LIVE_PORT = 8765
 
 if TYPE_CHECKING:
     from agents import scenario as scn
@@ -28,6 +30,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
     parser.add_argument("--connect", type=endpoint, default=None, metavar="ENDPOINT", help="use an existing Zenoh router (e.g. tcp/127.0.0.1:7447)")
     parser.add_argument("--inproc", action="store_true", help="run every agent inside this one process (same recording digest, no Zenoh)")
+    parser.add_argument("--live", type=port, nargs="?", const=LIVE_PORT, default=None, metavar="PORT",
+                        help=f"serve the run to Foxglove while it runs: ws://127.0.0.1:PORT (default {LIVE_PORT}; 0 picks a free port)")
+    parser.add_argument("--foxglove", type=Path, default=None, metavar="FILE",
+                        help="when the run ends, also write a Foxglove-ready copy of the recording (as swarm export --foxglove)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -75,15 +81,11 @@ def _summary_table(path: Path, result: Any) -> str:
         rows.append(("control plane published / recorded", f"{control.get('published')} / {control.get('recorded')}"))
     loc = summary.get("localization") or {}
     if "rmse" in loc:
-        rows.append(("localization RMSE / max error (m)", f"{_num(loc.get('rmse'))} / {_num(loc.get('max_error'))}"))
+        rows.append(("localization RMSE / max error (m)", f"{inspect.figure(loc.get('rmse'))} / {inspect.figure(loc.get('max_error'))}"))
     if summary.get("digest"):
         rows.append(("digest", str(summary["digest"])))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
-
-
-def _num(value: Any) -> str:
-    return f"{value:.3f}" if isinstance(value, (int, float)) else str(value)
 
 
 def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
@@ -93,21 +95,21 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
 
     s = scn.with_overrides(s, seed=args.seed, duration=args.duration)
     out = args.out if args.out is not None else runner.default_out(s)
+    _check_viewers(out, args)
     _check_out(out)
     if args.connect is not None and (why := reachable(args.connect)) is not None:
         raise UsageError(f"--connect: no router accepts connections at {args.connect} ({why})")
     shown = TickProgress(s.dt)
     where = "in one process" if args.inproc else "one process per agent"
     print(f"swarm: {s.name}: {len(s.beacons)} beacons, {len(s.robots)} robots, {scn.n_ticks(s)} ticks of {s.dt} s, seed {s.seed}, {where}", file=sys.stderr)
-    if args.inproc and args.connect is not None:
-        raise UsageError("--inproc: runs without Zenoh, so it cannot --connect to a router")
     try:
         if args.inproc:
             from launcher.inproc import execute_inproc
 
             result = execute_inproc(s, out, realtime=args.realtime, progress=shown)
         else:
-            result = runner.execute(s, out, realtime=args.realtime, connect=args.connect, progress=shown)
+            result = runner.execute(s, out, realtime=args.realtime, connect=args.connect, progress=shown, live=args.live,
+                                    on_phase=shown.phase)
     except RuntimeError as exc:
         shown.close()
         print(f"swarm: error: {exc}", file=sys.stderr)
@@ -116,6 +118,8 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
         shown.close()
     print(f"recording: {result.path}")
     print(_summary_table(Path(result.path), result))
+    if args.foxglove is not None and (exported := _export_foxglove(Path(result.path), args.foxglove)) is not None:
+        print(f"foxglove: {exported}")
     if result.rejected:
         print(f"swarm: warning: the world rejected {result.rejected} messages impossible for the protocol "
               "(dropped and recorded as control/rejected; the run went on)", file=sys.stderr)
@@ -128,21 +132,48 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
     return EXIT_FAILED if problems else 0
 
 
-def _check_out(out: Path) -> None:
+def _check_viewers(out: Path, args: argparse.Namespace) -> None:
+    """Refuse ``--inproc``/``--live``/``--foxglove`` combinations that cannot work, before any process starts."""
+    if args.inproc and args.connect is not None:
+        raise UsageError("--inproc: runs without Zenoh, so it cannot --connect to a router")
+    if args.live is not None:
+        if args.inproc:
+            raise UsageError("--live: the live view listens on Zenoh; --inproc runs without it")
+        if args.live and (why := bindable(args.live)) is not None:
+            raise UsageError(f"--live: cannot serve on 127.0.0.1:{args.live} ({why}); choose another port or 0")
+    if args.foxglove is not None:
+        if args.foxglove.resolve() == out.resolve():
+            raise UsageError(f"--foxglove: {args.foxglove} is the recording itself (--out); choose another file")
+        _check_out(args.foxglove, "--foxglove")
+
+
+def _export_foxglove(path: Path, dst: Path) -> str | None:
+    """Write the Foxglove-ready copy of the finished recording; a failure is reported, not raised."""
+    from recordings.foxglove import export
+
+    try:
+        result = export(path, dst)
+    except (ValueError, OSError) as exc:
+        print(f"swarm: warning: no Foxglove copy written: {exc}", file=sys.stderr)
+        return None
+    return f"{dst} ({result['scenes']} scenes; open it in Foxglove with recordings/foxglove_layout.json)"
+
+
+def _check_out(out: Path, option: str = "--out") -> None:
     """Refuse an ``--out`` the recorder could not write, before any process starts."""
     if out.exists() and not out.is_file():
-        raise UsageError(f"--out: {out} exists and is not a regular file")
+        raise UsageError(f"{option}: {out} exists and is not a regular file")
     parent = out.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
-        raise UsageError(f"--out: {out}: {parent} is not a directory")
+        raise UsageError(f"{option}: {out}: {parent} is not a directory")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         with open(out, "ab"):
             pass
     except OSError as exc:
-        raise UsageError(f"--out: cannot write {out}: {exc.strerror or exc}") from None
+        raise UsageError(f"{option}: cannot write {out}: {exc.strerror or exc}") from None
 
 
 def _demo(args: argparse.Namespace) -> int:

@@ -134,6 +134,9 @@ def test_version_falls_back_to_pyproject(monkeypatch):
         (["experiment", "coverage", "--seed", "abc"], "--seed"),
         (["demo", "--duration", "-1"], "--duration"),
         (["recover", "x.mcap"], "-o/--output"),
+        (["demo", "--live", "70000"], "--live"),
+        (["demo", "--live", "--inproc"], "--live: the live view listens on Zenoh"),
+        (["demo", "--out", "x.mcap", "--foxglove", "x.mcap"], "--foxglove: x.mcap is the recording itself"),
     ],
 )
 def test_bad_arguments_exit_2_without_traceback(argv, needle):
@@ -141,6 +144,18 @@ def test_bad_arguments_exit_2_without_traceback(argv, needle):
     assert result.returncode == 2
     assert needle in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_a_live_port_in_use_is_refused_before_anything_starts(capsys):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main(["demo", "--live", str(port)]) == 2
+    err = capsys.readouterr().err
+    assert f"--live: cannot serve on 127.0.0.1:{port}" in err and "swarm: demo:" not in err
 
 
 def test_user_error_in_handler_is_exit_2(tmp_path, capsys):

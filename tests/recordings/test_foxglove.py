@@ -210,6 +210,17 @@ def test_the_command_writes_the_export(demo, tmp_path, capsys):
     assert read_all(out)[1].statistics.message_count == demo[2]["copied"] + sum(demo[2]["topics"].values())
 
 
+def test_a_run_with_foxglove_writes_the_copy_beside_an_unchanged_recording(demo, tmp_path, capsys):
+    from launcher import cli
+
+    out, copy = tmp_path / "run.mcap", tmp_path / "run.foxglove.mcap"
+    assert cli.main(["demo", "--inproc", "--duration", "2", "--out", str(out), "--foxglove", str(copy)]) == 0
+    assert f"foxglove: {copy} (21 scenes" in capsys.readouterr().out
+    assert digest(out) == demo[3][1]  # the recording is the one made without --foxglove
+    again = foxglove.export(out, tmp_path / "again.mcap")
+    assert copy.read_bytes() == (tmp_path / "again.mcap").read_bytes() and again["scenes"] == 21
+
+
 def test_the_command_refuses_bad_input(demo, tmp_path):
     src = demo[0]
     args = command(str(src), str(tmp_path / "x.mcap"))
