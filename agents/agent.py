@@ -26,11 +26,16 @@ def find(s: scn.Scenario, agent_id: str) -> tuple[Any, str]:
 
 
 def core(transport: Any, s: scn.Scenario, agent: Any, kind: str, join_ns: int = 0) -> lockstep.AgentCore:
-    """The protocol core of ``agent`` (its behaviour built by the registry's factory)."""
+    """The protocol core of ``agent`` (its behaviour built by the registry's factory), with the
+    scenario's ``raise`` and ``slow`` faults of this agent from the tick it joins at."""
+    from agents.scenario import faults
+
     spec = behaviours.get(agent.behaviour.__struct_config__.tag)
+    joined = round(join_ns / (s.dt * 1e9))
     return lockstep.AgentCore(
         transport, agent.id, spec.factory(agent, s), s.seed,
         sensed=bool(spec.sensors), kind=kind, behaviour_name=spec.name, join_ns=join_ns,
+        raise_at=faults.raised(s, agent.id, joined), slow=faults.slowed(s, agent.id),
     )
 
 

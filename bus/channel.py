@@ -20,11 +20,13 @@ salted ``hash``), so every process on every machine takes the same decision. Rul
 
 1. not ``in_range`` -> dropped, reason ``"out_of_range"``;
 2. ``partitioned`` -> dropped, ``"partition"``;
-3. ``u_loss < loss`` -> dropped, ``"burst"`` if the link is in the Gilbert–Elliott bad state
+3. ``jammed`` (a ``jam`` fault) -> dropped, ``"jam"``;
+4. ``u_loss < loss`` -> dropped, ``"burst"`` if the link is in the Gilbert–Elliott bad state
    else ``"loss"``;
-4. else delivered, ``copies = 2`` if ``u_dup < duplicate`` else 1, and
+5. else delivered, ``copies = 2`` if ``u_dup < duplicate`` else 1, and
    ``deliver_tick_offset = latency``: ticks after the earliest tick the lockstep allows (the
-   tick at which the receiver takes the decision).
+   tick at which the receiver takes the decision); ``corrupt`` (a ``corrupt`` fault) when the
+   link damages what it carries (:func:`corrupted` gives the bytes that arrive).
 
 The scenario's ``radio`` section (:class:`agents.scenario.Radio`) parametrizes the world side;
 this module reads it by attribute.
@@ -48,16 +50,19 @@ OUT_OF_RANGE_REASON = "out_of_range"
 PARTITION_REASON = "partition"
 LOSS_REASON = "loss"
 BURST_REASON = "burst"
+JAM_REASON = "jam"
 #: Every drop reason :func:`decide` can give.
-REASONS = (OUT_OF_RANGE_REASON, PARTITION_REASON, LOSS_REASON, BURST_REASON)
+REASONS = (OUT_OF_RANGE_REASON, PARTITION_REASON, JAM_REASON, LOSS_REASON, BURST_REASON)
 
 
-class Link(msgspec.Struct, frozen=True, kw_only=True):
+class Link(msgspec.Struct, frozen=True, kw_only=True, omit_defaults=True):
     """What receiver r knows about sender s at one tick (one entry of r's link-table row).
 
     ``loss``: this tick's drop probability (Bernoulli ``p``, or the Gilbert–Elliott state's
     ``loss_good`` / ``loss_bad``); ``burst``: the link is in the GE bad state; ``latency``:
-    extra ticks before delivery; ``duplicate``: probability a delivered message arrives twice.
+    extra ticks before delivery; ``duplicate``: probability a delivered message arrives twice;
+    ``jammed`` / ``corrupt``: a scripted fault holds on the link (module rules 3 and 5).
+    Encoded without its default fields (a row is mostly in-range, lossless links).
     """
 
     in_range: bool = False
@@ -66,6 +71,8 @@ class Link(msgspec.Struct, frozen=True, kw_only=True):
     burst: bool = False
     latency: int = 0
     duplicate: float = 0.0
+    jammed: bool = False
+    corrupt: bool = False
 
 
 #: The link to a sender absent from the receiver's row.
@@ -76,13 +83,15 @@ class Decision(msgspec.Struct, frozen=True):
     """The channel's verdict on one message for one receiver.
 
     ``reason`` is None when delivered, else one of :data:`REASONS`; ``copies`` is 0 when
-    dropped, 1 or 2 (duplicate) when delivered; ``deliver_tick_offset`` = the link's latency.
+    dropped, 1 or 2 (duplicate) when delivered; ``deliver_tick_offset`` = the link's latency;
+    ``corrupt``: what is delivered arrives damaged (:func:`corrupted`).
     """
 
     delivered: bool
     reason: str | None
     copies: int
     deliver_tick_offset: int
+    corrupt: bool = False
 
 
 _DROPPED = {reason: Decision(False, reason, 0, 0) for reason in REASONS}
@@ -112,12 +121,27 @@ def decide(run_seed: int, src: str, dst: str, seq: int, link: Link) -> Decision:
         return _DROPPED[OUT_OF_RANGE_REASON]
     if link.partitioned:
         return _DROPPED[PARTITION_REASON]
+    if link.jammed:
+        return _DROPPED[JAM_REASON]
     if link.loss <= 0.0 and link.duplicate <= 0.0:
-        return Decision(True, None, 1, link.latency)  # nothing random left to decide
+        return Decision(True, None, 1, link.latency, link.corrupt)  # nothing random left to decide
     u_loss, u_dup = message_uniforms(run_seed, src, dst, seq)
     if u_loss < link.loss:
         return _DROPPED[BURST_REASON if link.burst else LOSS_REASON]
-    return Decision(True, None, 2 if u_dup < link.duplicate else 1, link.latency)
+    return Decision(True, None, 2 if u_dup < link.duplicate else 1, link.latency, link.corrupt)
+
+
+def corrupted(data: bytes, run_seed: int, src: str, dst: str, seq: int) -> bytes:
+    """``data`` as a ``corrupt`` link delivers it: its first byte and one byte in 16 (positions
+    drawn from the message's own entropy, like :func:`decide`'s) inverted. The first byte makes
+    the damage certain to be seen: no JSON document starts with an inverted one."""
+    if not data:
+        return data
+    rng = np.random.default_rng(np.random.SeedSequence([message_entropy(run_seed, src, dst, seq), 0xC0]))
+    flipped = bytearray(data)
+    for i in {0, *rng.integers(0, len(data), size=max(1, len(data) // 16)).tolist()}:
+        flipped[i] ^= 0xFF
+    return bytes(flipped)
 
 
 # --------------------------------------------------------------------------- world side
@@ -239,6 +263,9 @@ class LinkTable(Mapping[str, Row]):
         self.src, self.dst = src, dst
         self.partitioned, self.loss, self.burst = partitioned, loss, burst
         self.latency, self.duplicate = latency, duplicate
+        #: (M,) bool: links a scripted fault jams or corrupts this tick (:meth:`mark`).
+        self.jammed = np.zeros(len(src), dtype=bool)
+        self.corrupt = np.zeros(len(src), dtype=bool)
         self._bounds = np.searchsorted(dst, np.arange(len(self.ids) + 1))
         self._by_sender: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -256,10 +283,19 @@ class LinkTable(Mapping[str, Row]):
                     burst=bool(self.burst[m]),
                     latency=self.latency,
                     duplicate=self.duplicate,
+                    jammed=bool(self.jammed[m]),
+                    corrupt=bool(self.corrupt[m]),
                 ),
             )
             for m in range(lo, hi)
         )
+
+    def mark(self, jammed: np.ndarray | None = None, corrupt: np.ndarray | None = None) -> None:
+        """Set the links (M,) bool, aligned with :attr:`src`) that faults jam or corrupt this tick."""
+        if jammed is not None:
+            self.jammed = np.asarray(jammed, dtype=bool)
+        if corrupt is not None:
+            self.corrupt = np.asarray(corrupt, dtype=bool)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.ids)

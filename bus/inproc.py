@@ -84,6 +84,16 @@ class Hub:
             node = node.children.setdefault(chunk, _Node())
         node.sinks.append((owner, sink))
 
+    def detach(self, owner: Owner) -> None:
+        """Route nothing more to ``owner`` (an agent killed, or crashed): its subscriptions and
+        its queued samples go."""
+        nodes = [self._root]
+        while nodes:
+            node = nodes.pop()
+            node.sinks = [entry for entry in node.sinks if entry[0] is not owner]
+            nodes.extend(node.children.values())
+        self._queue = collections.deque(item for item in self._queue if item[0] is not owner)
+
     def _match(self, node: _Node, chunks: list[str], i: int, out: list) -> None:
         if i == len(chunks):
             out.extend(node.sinks)

@@ -51,7 +51,7 @@ REPLAY = "replay"
 #: Who publishes which ``control/<verb>``: the ACL lets no one else.
 CONTROL_VERBS = {
     "launcher": ("stop", "exited"),
-    "world": ("end", "crashed", "stalled", "refused", "quiet", "rejected"),
+    "world": ("end", "crashed", "stalled", "refused", "quiet", "rejected", "fault", "killed"),
 }
 
 _VALID = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")

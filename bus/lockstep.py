@@ -25,6 +25,8 @@ import queue
 import signal
 import sys
 import threading
+import time
+import traceback
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol
 
@@ -92,12 +94,14 @@ class RadioInbox:
         wanted: Sequence[tuple[str, int]],
         row: Mapping[str, Link],
         decide: Callable[[str, str, int, Link], Decision],
+        damage: Callable[[Radio], Radio] | None = None,
     ) -> tuple[list[tuple[str, int, int, int]], list[tuple[str, int, str]]]:
         """Take the channel decision for each ``wanted`` transmission, in (src, seq) order.
 
         ``decide(src, dst, seq, link)`` is the channel model; ``row`` the receiver's links (a
-        sender not in it is out of range). Returns ``(delivered, dropped)`` as in
-        :class:`bus.messages.ChannelReport`. Requires :meth:`missing` to be 0.
+        sender not in it is out of range). ``damage(message)``: what a corrupting link delivers
+        instead. Returns ``(delivered, dropped)`` as in :class:`bus.messages.ChannelReport`.
+        Requires :meth:`missing` to be 0.
         """
         delivered: list[tuple[str, int, int, int]] = []
         dropped: list[tuple[str, int, str]] = []
@@ -105,6 +109,8 @@ class RadioInbox:
             message = self._waiting.pop((src, seq))
             decision = decide(src, self.me, seq, row.get(src, channel.OUT_OF_RANGE))
             if decision.delivered:
+                if decision.corrupt and damage is not None:
+                    message = damage(message)
                 at = tick + decision.deliver_tick_offset
                 delivered.append((src, seq, decision.copies, at))
                 for copy in range(decision.copies):
@@ -182,7 +188,8 @@ class AgentCore:
     """
 
     def __init__(self, transport: Any, me: str, behaviour: Behaviour, run_seed: int, *, sensed: bool,
-                 kind: str, behaviour_name: str = "", join_ns: int = 0) -> None:
+                 kind: str, behaviour_name: str = "", join_ns: int = 0,
+                 raise_at: Mapping[int, str] | None = None, slow: Mapping[int, float] | None = None) -> None:
         self.transport = transport
         self.me = me
         self.behaviour = behaviour
@@ -200,6 +207,10 @@ class AgentCore:
         self.final_done = False  # answered the final tick or said it leaves: waiting for release
         self.finished = False
         self.undecodable = 0  # delivered radio bodies no registered body type matches
+        #: Scripted faults of this agent (agents.world.faults): tick -> the message a ``raise``
+        #: throws at its first step at or after it; tick -> wall seconds a ``slow`` answer waits.
+        self.raise_at = dict(raise_at or {})
+        self.slow = dict(slow or {})
         self._sense_key = transport.key(keys.SENSE, me)
         self._links_key = transport.key(keys.LINKS, me)
         self._end_key = transport.key(keys.CONTROL, "end")
@@ -295,6 +306,10 @@ class AgentCore:
     def _decide(self, src: str, dst: str, seq: int, link: Link) -> Decision:
         return channel.decide(self.run_seed, src, dst, seq, link)
 
+    def _damage(self, message: Radio) -> Radio:
+        data = channel.corrupted(bytes(message.body), self.run_seed, message.src, self.me, message.seq)
+        return msgspec.structs.replace(message, body=msgspec.Raw(data))
+
     def _received(self, tick: int) -> list[Radio]:
         out = []
         for message in self.inbox.due(tick):
@@ -314,11 +329,20 @@ class AgentCore:
         self.tick = tick
         row = self.rows.pop(tick, None) if with_row else None
         if row is not None:
-            delivered, dropped = self.inbox.decide(tick, row.messages, row.links, self._decide)
+            delivered, dropped = self.inbox.decide(tick, row.messages, row.links, self._decide, self._damage)
             if delivered or dropped:
                 t.publish(keys.CHANNEL, me, ChannelReport(sim_ns=sim_ns, tick=tick, receiver=me, delivered=delivered, dropped=dropped))
         self.inbox.forget_before(tick)
-        result = self.behaviour.step(tick, sim_ns, sense, self._received(tick))
+        received = self._received(tick)
+        try:
+            due = [k for k in self.raise_at if k <= tick]
+            if due:
+                raise InjectedFault(self.raise_at.pop(min(due)))
+            result = self.behaviour.step(tick, sim_ns, sense, received)
+        except Exception as exc:
+            # Recorded before the process ends (the world then records it crashed).
+            t.publish(keys.EVENT, me, Event(sim_ns=sim_ns, tick=tick, agent=me, kind="exception", data=exception_record(exc)))
+            raise AgentCrashed(f"{me}: {type(exc).__name__} at tick {tick}: {exc}") from exc
         sent: list[tuple[int, str]] = []
         for dst, body in result.transmit:
             self.seq += 1
@@ -336,6 +360,8 @@ class AgentCore:
         timer = result.wake if result.wake is not None and result.wake > tick else None
         wake = min((w for w in (due, timer) if w is not None), default=None)
         actuation = None if result.actuation is None else tuple(float(a) for a in result.actuation)
+        if tick in self.slow:
+            time.sleep(self.slow[tick])  # a ``slow`` fault: late by the wall clock, nothing else
         t.publish(keys.DONE, me, Done(sim_ns=sim_ns, tick=tick, agent=me, actuation=actuation, sent=sent,
                                       wake=wake, spawn=spawn, leave=bool(result.leave) and not final,
                                       idle=bool(result.idle)))
@@ -353,6 +379,36 @@ class AgentCore:
 
 class _Stop(Exception):
     pass
+
+
+class InjectedFault(RuntimeError):
+    """What a scripted ``raise`` fault throws inside an agent's step."""
+
+
+class AgentCrashed(RuntimeError):
+    """An exception escaped the agent's behaviour: recorded (``event/<agent>``, kind
+    ``exception``), then the agent's process ends."""
+
+
+def exception_record(exc: BaseException) -> dict[str, Any]:
+    """An escaped exception as recorded: its type, message and the frames from the agent's step
+    down, each ``package/module.py:line in function`` (paths below the installation, so that the
+    record is the same on every machine and in one process or many)."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    first = next((i for i, f in enumerate(frames) if f.name == "_step" and f.filename.endswith("lockstep.py")), 0)
+    return {
+        "type": type(exc).__name__,
+        "message": str(exc),
+        "frames": [f"{_relative(f.filename)}:{f.lineno} in {f.name}" for f in frames[first:]],
+    }
+
+
+def _relative(filename: str) -> str:
+    parts = filename.replace(os.sep, "/").split("/")
+    for root in ("agents", "bus", "launcher", "recordings"):
+        if root in parts:
+            return "/".join(parts[len(parts) - 1 - parts[::-1].index(root):])
+    return parts[-1]
 
 
 def _radio_key(run: str, message: Radio) -> str | None:

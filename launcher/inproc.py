@@ -23,9 +23,31 @@ from agents import scenario as scn
 from agents.world.clock import Clock
 from bus import keys, messages
 from bus.inproc import Hub
-from launcher.runner import RunResult, metadata, publish_stop, run_id
+from bus.lockstep import AgentCrashed
+from launcher.faults import expected_crashes
+from launcher.runner import RunResult, exited, metadata, publish_stop, run_id
 from recordings.recorder import Sink
 from recordings.writer import RecordingWriter
+
+
+class _AgentOwner:
+    """An agent's core as a hub owner: an exception that escapes its behaviour ends it as it
+    ends a process (recorded by the core, then its Stats, the launcher's ``control/exited`` and
+    the world's ``control/crashed``), and the run goes on."""
+
+    def __init__(self, core: Any, crashed: Callable[[Any], None]) -> None:
+        self.core = core
+        self._crashed = crashed
+
+    def take(self, key: str, payload: bytes) -> None:
+        self.core.take(key, payload)
+
+    def poll(self) -> bool:
+        try:
+            return self.core.poll()
+        except AgentCrashed:
+            self._crashed(self)
+            return True
 
 
 class _ClockOwner:
@@ -73,12 +95,32 @@ def execute_inproc(
             if progress is not None:
                 progress(tick.tick, last)
 
+    started: set[str] = set()  # every agent id that ran (a restarted one once)
+    ended: list[Any] = []  # cores a fault killed: like a killed process, they send no Stats
+    owners: dict[str, _AgentOwner] = {}
+
     def start(agent: Any, kind: str, join_ns: int = 0) -> None:
         endpoint = hub.endpoint(agent.id)
         core = agent_entry.core(endpoint, s, agent, kind, join_ns)
-        endpoint.owner = core
+        endpoint.owner = owners[agent.id] = _AgentOwner(core, crashed)
         cores[agent.id] = core
+        started.add(agent.id)
         core.start()
+
+    def crashed(owner: _AgentOwner) -> None:
+        core = owner.core
+        hub.detach(owner)
+        # As its process would: its Stats on the way out, then the launcher sees exit code 1.
+        core.transport.publish(keys.STATS, core.me, core.stats())
+        del cores[core.me]
+        launcher.publish(keys.CONTROL, "exited", exited(core.me, 1))
+        clock.vanished(core.me)
+
+    def on_control(key: str, payload: bytes) -> None:
+        control = launcher.decode(payload, messages.Control, key)
+        if control is not None and control.process in cores:
+            hub.detach(owners[control.process])
+            ended.append(cores.pop(control.process))
 
     def on_join(key: str, payload: bytes) -> None:
         join = launcher.decode(payload, messages.Join, key)
@@ -88,6 +130,7 @@ def execute_inproc(
 
     launcher.subscribe(keys.key(run, keys.CLOCK), on_tick)
     launcher.subscribe(keys.wildcard(run, keys.JOIN), on_join)
+    launcher.subscribe(keys.key(run, keys.CONTROL, "killed"), on_control)
     launcher.publish(keys.HELLO, "launcher", messages.Hello(sim_ns=0, id="launcher", kind="launcher", pid=os.getpid()))
 
     run_t0 = time.monotonic()
@@ -98,7 +141,8 @@ def execute_inproc(
             time.sleep(ahead)
 
     world = hub.endpoint("world")
-    clock = Clock(s, world, pace=pace if realtime else None)
+    # No wall clock: a crashed core is known at once, not after a liveliness grace.
+    clock = Clock(s, world, pace=pace if realtime else None, vanish_grace_s=0.0)
     world.owner = _ClockOwner(clock)
     clock.start()
     for agent_id in scn.agent_ids(s):
@@ -130,7 +174,7 @@ def execute_inproc(
     return RunResult(
         path=str(out),
         run=run,
-        agents=len(cores),
+        agents=len(started),
         ticks=last,
         completed_ticks=completed,
         alive_s=alive_s,
@@ -142,6 +186,7 @@ def execute_inproc(
         pids={name: os.getpid() for name in ["world", *cores]},
         startup={"agents": alive_s},
         routers=0,
-        joined=len(cores) - len(scn.agent_ids(s)),
+        joined=len(started) - len(scn.agent_ids(s)),
         transport="inproc",
+        expected_crashes=sorted(expected_crashes(s)),
     )

@@ -27,8 +27,9 @@ from typing import Any
 
 import msgspec
 
-from bus import keys
+from bus import keys, messages
 from agents import scenario as scn
+from launcher.faults import HangSchedule, expected_crashes
 
 #: Agents connecting at once (started, liveliness token not yet seen): the router's accept
 #: queue overflows when hundreds connect in one burst.
@@ -39,6 +40,8 @@ START_TIMEOUT_S = 60.0
 RECORDER_FINISH_S = 60.0
 #: Wall seconds the launcher waits, after the world exited, for the final Tick it published.
 FINAL_TICK_S = 10.0
+#: Wall seconds a restarted agent's old process may take to be seen gone before the new one starts.
+RESTART_WAIT_S = 5.0
 #: Routers the launcher runs by default: one. With shared memory off (``bus.session.config``)
 #: one router took 1040 clients. At 1000 agents on 2 cores, four routers (~250 agents each)
 #: were not clearly faster (RTF 0.13-0.23 over three runs, against 0.13-0.23 through one; noisy
@@ -84,11 +87,17 @@ class RunResult(msgspec.Struct):
     recording_problem: str = ""
     #: Whether the run's router authenticated every client and enforced the ACL.
     access_control: bool = False
+    #: Processes a scripted ``kill``/``restart`` fault killed: ``(agent, what)`` (by design).
+    faulted: list[tuple[str, str]] = []
+    #: Agents whose crash a ``raise`` fault scripted: their failure and drop are by design.
+    expected_crashes: list[str] = []
 
     def problems(self) -> list[str]:
-        """Everything that went wrong, one line each (the exit code is nonzero when any)."""
-        out = [f"{name} exited abnormally ({code})" for name, code in self.failures]
-        out += [f"{agent} was dropped: {why}" for agent, why in self.dropped]
+        """Everything that went wrong, one line each (the exit code is nonzero when any);
+        what a scripted fault caused is not a problem."""
+        planned = set(self.expected_crashes)
+        out = [f"{name} exited abnormally ({code})" for name, code in self.failures if name not in planned]
+        out += [f"{agent} was dropped: {why}" for agent, why in self.dropped if agent not in planned]
         if self.stopped not in ("completed", "signal"):
             out.append(f"the run ended early: {self.stopped}")
         if not self.recording_complete:
@@ -261,6 +270,8 @@ def execute(
 
     controls: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     dropped: list[tuple[str, str]] = []
+    faulted: list[tuple[str, str]] = []  # processes a scripted fault killed (not failures)
+    hangs = HangSchedule(s)
     rejected = 0
     with contextlib.ExitStack() as stack:
         signals = stack.enter_context(_Signals())
@@ -309,6 +320,9 @@ def execute(
                     dropped.append((c.process, f"{c.verb}: {c.detail}"))
                 elif c.verb == "rejected":
                     rejected += 1
+                elif c.verb == "killed" and c.process in agents:
+                    supervisor.kill(c.process)  # the world took it out of the run already
+                    faulted.append((c.process, c.detail))
 
         def await_alive(names: list[str], timeout: float = START_TIMEOUT_S) -> list[str]:
             deadline = time.monotonic() + timeout
@@ -322,6 +336,19 @@ def execute(
                 time.sleep(0.01)
             with lock:
                 return [n for n in names if n not in alive]
+
+        def restart(join: messages.Join) -> None:
+            """A fresh process for a restarted agent, once its old one is gone (reaped, and its
+            liveliness token's end seen: the world must not take that end for the new one's)."""
+            supervisor.kill(join.id)
+            deadline = time.monotonic() + RESTART_WAIT_S
+            while time.monotonic() < deadline:
+                with lock:
+                    if join.id not in alive:
+                        break
+                time.sleep(0.005)
+            where = endpoints[agents.index(join.id) % len(endpoints)]
+            supervisor.start(join.id, AGENT_TARGET, connect=agent_link(where, join.id), run=run, s=s, agent=join.id, join=join)
 
         try:
             # More routers, each linked to the launcher's; agent i connects to endpoints[i % n].
@@ -398,7 +425,10 @@ def execute(
                     except queue.Empty:
                         break
                     join = bus.decode(payload, messages.Join, "join")
-                    if join is not None and join.id not in supervisor.processes:
+                    if join is not None and join.id in supervisor.processes:
+                        # A restart fault: the world only brings back an agent it took out.
+                        restart(join)
+                    elif join is not None:
                         # The world waits for its hello before the tick it joins at.
                         where = endpoints[len(agents) % len(endpoints)]
                         try:
@@ -415,6 +445,7 @@ def execute(
                 while payload is not None:
                     t = bus.decode(payload, tick_type, "clock")
                     if t is not None:
+                        hangs.start(t.tick, supervisor)
                         completed = max(completed, t.tick)
                         if t.final:
                             final_tick = t.tick
@@ -424,6 +455,7 @@ def execute(
                         payload = ticks.get_nowait()
                     except queue.Empty:
                         payload = None
+                hangs.resume_due(supervisor)
                 for name, code in supervisor.failures():
                     _report_failure(bus, name, code)
                 note_controls()
@@ -440,6 +472,7 @@ def execute(
                         stopped = "world failed"
                     break
             wall_s = time.monotonic() - run_t0
+            hangs.resume_all(supervisor)  # a stopped process could neither finish nor be stopped
             # Agents finish by themselves after the final tick; anything left is stopped.
             if stopped == "completed":
                 # The world exits 0 only after its final tick; the last Tick samples may still be
@@ -461,6 +494,7 @@ def execute(
                 _report_failure(bus, name, code)
             note_controls()
         finally:
+            hangs.resume_all(supervisor)
             if "world" in supervisor.processes:
                 supervisor.terminate(agents + ["world"])
             publish_stop(bus, s, completed)
@@ -483,12 +517,14 @@ def execute(
         sim_s=sim_s,
         rtf=sim_s / wall_s if wall_s > 0 else float("nan"),
         stopped=stopped,
-        failures=sorted(supervisor.reported.items()),
+        failures=sorted((n, c) for n, c in supervisor.reported.items() if n not in supervisor.killed),
         pids={name: p.pid or 0 for name, p in supervisor.processes.items()},
         startup=phases,
         routers=n_routers,
         dropped=dropped,
         rejected=rejected,
+        faulted=faulted,
+        expected_crashes=sorted(expected_crashes(s)),
         recording_complete=complete,
         recording_problem=problem,
         access_control=access is not None,
@@ -513,9 +549,13 @@ def recording_state(path: Path) -> tuple[bool, str]:
     return False, ", ".join(why)
 
 
-def _report_failure(bus, name: str, code: int) -> None:
-    from bus import messages
-
+def exited(name: str, code: int) -> messages.Control:
+    """The launcher's ``control/exited`` of a process that ended abnormally with ``code``."""
     how = f"killed by signal {-code}" if code < 0 else f"exit code {code}"
-    print(f"swarm: {name} crashed ({how})", file=sys.stderr, flush=True)
-    bus.publish(keys.CONTROL, "exited", messages.Control(sim_ns=0, verb="exited", process=name, detail=how))
+    return messages.Control(sim_ns=0, verb="exited", process=name, detail=how)
+
+
+def _report_failure(bus, name: str, code: int) -> None:
+    message = exited(name, code)
+    print(f"swarm: {name} crashed ({message.detail})", file=sys.stderr, flush=True)
+    bus.publish(keys.CONTROL, "exited", message)

@@ -111,6 +111,7 @@ class Supervisor:
         self.ctx = ctx or context()
         self.processes: dict[str, BaseProcess] = {}
         self.reported: dict[str, int] = {}
+        self.killed: set[str] = set()  # ended on purpose (:meth:`kill`): not failures
 
     def start(self, name: str, target: str, *, death_signal: int = signal.SIGKILL, **kwargs: Any) -> BaseProcess:
         """Start ``target`` (``"package.module.function"``) as child ``name`` with ``kwargs``.
@@ -122,7 +123,31 @@ class Supervisor:
         process = self.ctx.Process(target=_child, args=(target, int(death_signal), kwargs, os.getpid()), name=name, daemon=False)
         process.start()
         self.processes[name] = process
+        self.reported.pop(name, None)  # a restarted process's own end is news again
+        self.killed.discard(name)
         return process
+
+    def kill(self, name: str, timeout: float = 5.0) -> bool:
+        """SIGKILL child ``name`` on purpose (a scripted fault) and reap it: its end is not a
+        failure. True if it was running."""
+        process = self.processes.get(name)
+        if process is None or process.exitcode is not None:
+            return False
+        with contextlib.suppress(ProcessLookupError):
+            process.kill()
+        process.join(timeout)
+        self.reported[name] = process.exitcode if process.exitcode is not None else -signal.SIGKILL
+        self.killed.add(name)
+        return True
+
+    def pause(self, name: str, stopped: bool) -> bool:
+        """SIGSTOP (``stopped``) or SIGCONT child ``name`` (a ``hang`` fault); True if it was running."""
+        process = self.processes.get(name)
+        if process is None or process.exitcode is not None or process.pid is None:
+            return False
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(process.pid, signal.SIGSTOP if stopped else signal.SIGCONT)
+        return True
 
     def running(self, names: Iterable[str] | None = None) -> list[str]:
         """Names (of ``names``, default all) whose process has not exited."""

@@ -29,7 +29,9 @@ NS_PER_S = 1e9
 #: The kinds whose messages :func:`summarize` decodes (everything else is only counted).
 _READ = {kind: messages.message_type(kind) for kind in
          (keys.HELLO, keys.CLOCK, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH, keys.JOIN, keys.LEAVE,
-          keys.EVENT)}
+          keys.EVENT, keys.CONTROL)}
+#: Control verbs that tell a process ended before the run did (by a fault or on its own).
+ENDED_VERBS = ("killed", "crashed", "stalled", "exited")
 
 
 def _position_errors(states: dict[tuple[str, int], list[float]], truths: dict[tuple[str, int], tuple]) -> list[float]:
@@ -65,6 +67,8 @@ def summarize(path: Path) -> dict[str, Any]:
     triples: list[tuple[int, str, bytes]] = []
     joined: list[dict[str, Any]] = []
     left: list[dict[str, Any]] = []
+    faults: list[dict[str, Any]] = []
+    ended: list[dict[str, Any]] = []
     sim_end = 0
     wall_start: int | None = None
     wall_end = 0
@@ -117,6 +121,9 @@ def summarize(path: Path) -> dict[str, Any]:
                 known[message.id] = max(known.get(message.id, 0), message.known_beacons)
         elif isinstance(message, messages.Truth):
             truths[(message.id, message.sim_ns)] = message.pose
+        elif isinstance(message, messages.Control) and message.verb in ("fault", *ENDED_VERBS):
+            row = {"t": record.sim_ns / NS_PER_S, "process": message.process, "detail": message.detail}
+            (faults if message.verb == "fault" else ended).append(row if message.verb == "fault" else {**row, "verb": message.verb})
     # A message that falls due after the run's last tick never reached its receiver's behaviour:
     # the channel let it through, the run ended first.
     last = max(ticks, default=0)
@@ -152,6 +159,11 @@ def summarize(path: Path) -> dict[str, Any]:
             "rmse": math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else None,
             "max_error": max(errors) if errors else None,
             "robots": _per_robot(states, truths, updates, known),
+        },
+        "faults": {
+            "applied": sorted(faults, key=lambda f: f["t"]),
+            "by_kind": dict(sorted(Counter(f["detail"].split(":", 1)[0] for f in faults).items())),
+            "ended": sorted(ended, key=lambda e: (e["t"], e["process"])),
         },
         "deployment": deploy.result() if deploy is not None else None,
         "coverage": cover.result() if cover is not None else None,
@@ -189,6 +201,12 @@ def format_summary(s: dict[str, Any]) -> str:
     for robot, r in loc.get("robots", {}).items():
         lines.append(f"  {robot:<12} rmse {figure(r['rmse'])} m, max {figure(r['max_error'])} m, {r['updates']} fixes fused, "
                      f"{r['beacons_known']} beacons known")
+    faults = s.get("faults") or {}
+    if faults.get("applied") or faults.get("ended"):
+        by_kind = ", ".join(f"{k} {n}" for k, n in faults["by_kind"].items()) or "none"
+        lines.append(f"faults         {len(faults['applied'])} records ({by_kind}); {len(faults['ended'])} processes ended early")
+        lines += [f"  t={f['t']:<8g} {f['process']:<12} {f['detail']}" for f in faults["applied"]]
+        lines += [f"  t={e['t']:<8g} {e['process']:<12} {e['verb']}: {e['detail']}" for e in faults["ended"]]
     if s.get("deployment") is not None:
         lines += deployment.format_lines(s["deployment"])
     if s.get("coverage") is not None:

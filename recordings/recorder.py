@@ -50,8 +50,9 @@ class _Process(msgspec.Struct):
     process: str = ""
 
 
-#: ``control/<verb>`` saying a process is gone without (necessarily) having sent its Stats.
-GONE_VERBS = ("exited", "crashed")
+#: ``control/<verb>`` saying a process is gone without (necessarily) having sent its Stats
+#: (``killed``: by a scripted fault; a restarted agent's fresh process says hello again).
+GONE_VERBS = ("exited", "crashed", "killed")
 
 _stamp = msgspec.json.Decoder(_Stamp)
 # Stats and hellos are decoded whole: one that is not a whole message is no process's.
@@ -100,6 +101,7 @@ class Completeness:
                 self.rejected += 1
                 return
             self.processes.add(process)
+            self.gone.discard(process)  # a restarted agent's fresh process: its Stats will come
         elif key.startswith(self._stats):
             process = key[len(self._stats):]
             try:

@@ -558,6 +558,12 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
                 else:
                     member[agent_id] = f"{where}.groups[{g}]"
 
+    if s.faults:
+        from agents.scenario import faults
+
+        kinds = {b.id: "beacon" for b in s.beacons} | {r.id: "robot" for r in s.robots}
+        yield from faults.problems(s, kinds, mission if mission_ok else None)
+
 
 def _time_problems(s: Scenario) -> Iterator[tuple[str, str]]:
     """The time axis: dt and duration within bounds, at least one and at most MAX_TICKS ticks,

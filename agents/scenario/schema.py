@@ -79,7 +79,7 @@ from agents.coverage import params as cover
 from agents.deployment import params as deploy
 from agents.localization import params as thesis
 from agents import polygon
-__all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
+__all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "MAX_FAULTS", "MAX_HANG_S", "MAX_SLOW_MS", "KillFault", "RestartFault", "HangFault", "RaiseFault", "DisplaceFault", "KidnapFault", "BlindFault", "SlipFault", "JamFault", "CorruptFault", "SlowFault", "Fault", "FAULT_KINDS", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi
 
@@ -491,6 +491,125 @@ class Coverage(_Schema):
     static: StaticSensors | None = None
 
 
+# --------------------------------------------------------------------------- faults
+
+#: Faults a scenario may script (``[[faults]]``; the same grammar as ``swarm run --fault``).
+MAX_FAULTS = 10_000
+#: Wall seconds a ``hang`` may stop a process (the world's stall bound is 60 s by default).
+MAX_HANG_S = 600.0
+#: Wall milliseconds a ``slow`` agent may wait before each answer.
+MAX_SLOW_MS = 60_000.0
+
+
+class _Fault(_Schema, tag_field="kind"):
+    """A fault applied at simulated time ``at`` (s; > 0 and before the run ends), at the first
+    tick at or after it (``ceil(at / dt)``). Faults with a ``duration`` hold for the ticks
+    ``[ceil(at / dt), ceil((at + duration) / dt))``. Every fault is recorded on
+    ``control/fault`` at its tick with what was done (:mod:`agents.world.faults`)."""
+
+    at: Positive
+
+
+class KillFault(_Fault, tag="kill"):
+    """SIGKILL the agent's process (in one process: its core is dropped). The world counts the
+    agent gone from this tick (``control/killed``); its body stays where it is."""
+
+    agent: Id
+
+
+class RestartFault(_Fault, tag="restart"):
+    """Kill the agent, then start a fresh process with the same id and cold state (its
+    scenario entry: a robot believes it is at its initial pose) ``down`` s later (at least
+    one tick). Its body kept moving as the world moved it (it stands still while down)."""
+
+    agent: Id
+    down: NonNegative = 0.0
+
+
+class HangFault(_Fault, tag="hang"):
+    """Stop the agent's process for ``wall`` wall-clock seconds (SIGSTOP, then SIGCONT): the
+    lockstep waits for it, so nothing recorded changes (beyond ``stall`` s it is dropped as
+    stalled). Without processes (``--inproc``) nothing is stopped."""
+
+    agent: Id
+    wall: Annotated[float, msgspec.Meta(gt=0.0, le=MAX_HANG_S)]
+
+
+class RaiseFault(_Fault, tag="raise"):
+    """The agent's behaviour throws at its first step at or after ``at``: the agent records the
+    traceback (``event/<agent>``, kind ``exception``) and its process ends; the world records it
+    crashed."""
+
+    agent: Id
+    message: Annotated[str, msgspec.Meta(max_length=256)] = "injected fault"
+
+
+class DisplaceFault(_Fault, tag="displace"):
+    """A beacon's TRUE position moves (``to`` a point, or ``by`` an offset, m); its belief, and
+    what it tells the robots, does not."""
+
+    agent: Id
+    to: Point | None = None
+    by: Point | None = None
+
+
+class KidnapFault(_Fault, tag="kidnap"):
+    """A robot's TRUE pose jumps to ``pose`` (x, y m; theta rad); its estimate does not."""
+
+    agent: Id
+    pose: tuple[float, float, float]
+
+
+class BlindFault(_Fault, tag="blind"):
+    """The agent's ``sensor`` (a sensor model's name, or ``"all"``) returns nothing for ``duration`` s."""
+
+    agent: Id
+    duration: Positive
+    sensor: Annotated[str, msgspec.Meta(max_length=MAX_ID_LENGTH)] = "all"
+
+
+class SlipFault(_Fault, tag="slip"):
+    """A robot's odometry reads ``bias`` (dv m/s, domega rad/s) more than it moved, for ``duration`` s."""
+
+    agent: Id
+    duration: Positive
+    bias: tuple[float, float] = (0.05, 0.0)
+
+
+class JamFault(_Fault, tag="jam"):
+    """Loss 1 inside a circle for ``duration`` s: a link with either end within ``radius`` m of
+    ``center`` (true positions) drops every message (reason ``jam``)."""
+
+    center: Point
+    radius: Positive
+    duration: Positive
+
+
+class CorruptFault(_Fault, tag="corrupt"):
+    """Bytes flipped on the links from ``sender`` to ``receiver`` (either omitted: any) for
+    ``duration`` s: a delivered message arrives damaged and the receiver counts it malformed
+    and drops it (its ``Stats.malformed``)."""
+
+    duration: Positive
+    sender: Id | None = None
+    receiver: Id | None = None
+
+
+class SlowFault(_Fault, tag="slow"):
+    """The agent answers each tick ``ms`` wall-clock milliseconds late for ``duration`` s
+    (nothing recorded changes: the lockstep waits)."""
+
+    agent: Id
+    duration: Positive
+    ms: Annotated[float, msgspec.Meta(gt=0.0, le=MAX_SLOW_MS)]
+
+
+Fault = Union[KillFault, RestartFault, HangFault, RaiseFault, DisplaceFault, KidnapFault, BlindFault, SlipFault,
+              JamFault, CorruptFault, SlowFault]
+#: Fault kind -> its Struct (the ``kind`` tag of ``[[faults]]`` and of ``--fault KIND:...``).
+FAULT_KINDS: dict[str, type] = {f.__struct_config__.tag: f for f in Fault.__args__}  # type: ignore[attr-defined]
+
+
 class Scenario(_Schema):
     """One run: mission polygon, agents, sensors, radio, tick length, duration, seed.
 
@@ -511,6 +630,7 @@ class Scenario(_Schema):
     localization: Localization = Localization()
     deployment: Deployment | None = None
     coverage: Coverage | None = None
+    faults: Annotated[tuple[Fault, ...], msgspec.Meta(max_length=MAX_FAULTS)] = ()
 
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from agents import behaviours
 from agents import scenario as scn
 from agents.world import bodies, sensors
+from agents.world.faults import WorldFaults
 from bus import channel, lockstep
 from bus.messages import Links, Sense, Truth
 
@@ -61,6 +62,8 @@ class World:
             self.add(b, "beacon")
         for r in s.robots:
             self.add(r, "robot")
+        #: The scenario's faults (agents.world.faults): what holds on readings and links by tick.
+        self.faults = WorldFaults(s)
         self.link_model = channel.LinkModel(s.radio, s.dt, self.rng)
         self.update_links()
 
@@ -99,6 +102,7 @@ class World:
     def update_links(self) -> None:
         """The link table of the current tick for the current agent set (once per tick)."""
         self.table = self.link_model.step(self.tick, self.ids, self.positions())
+        self.faults.links(self.tick, self.table, self.positions())
 
     def landmarks(self) -> list[int]:
         """Indices of the beacons (what bearing sensors see)."""
@@ -152,6 +156,11 @@ class World:
             self.blocked[i] = not np.array_equal(stopped, moved)
             self.poses[i, :2] = stopped
 
+    def place(self, agent_id: str, pose: Sequence[float]) -> None:
+        """Move ``agent_id``'s TRUE pose (a ``displace`` or ``kidnap`` fault): x, y and, if given, theta."""
+        i = self.index[agent_id]
+        self.poses[i, : len(pose)] = np.asarray(pose, dtype=float)
+
     def positions(self) -> np.ndarray:
         """Positions (N, 2) of every agent, in :attr:`ids` order."""
         return self.poses[:, :2]
@@ -179,6 +188,7 @@ class World:
                 into.update(values)
                 if readings:
                     into.setdefault("readings", {}).update(readings)
+        self.faults.sense(self.tick, fields)
         return [Sense(sim_ns=sim_ns, tick=self.tick, agent=a, **fields[a]) for a in readers]
 
     # ------------------------------------------------------------------ radio links

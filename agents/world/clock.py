@@ -14,6 +14,9 @@ in-process: no process can stall there), and it only bounds how long the clock w
 agent as ``stalled``, or for a vanished agent's ``Done`` before it records it as ``crashed``.
 Those are the only wall-clock decisions, and each is recorded on ``control/*``.
 
+Scripted faults (:mod:`agents.world.faults`) take effect at the start of their tick, before
+anything of it is published; each is recorded on ``control/fault``.
+
 A scenario whose ``[deployment]`` stops when ``"covered"`` ends early once nothing can happen
 any more (``control/quiet``): no transmission in flight, no timer set, every agent woken every
 tick ``idle``. Beacon spawns beyond the deployment budget are refused (``control/refused``).
@@ -29,6 +32,7 @@ import msgspec
 
 from agents import scenario as scn
 from agents.world import World
+from agents.world import faults as world_faults
 from bus import keys
 from bus.transport import reject_counted
 from bus.messages import Control, Done, Hello, Join, Leave, Spawn, Stats, Tick
@@ -58,7 +62,8 @@ class Clock:
     """
 
     def __init__(self, s: scn.Scenario, transport: Any, *, stall_s: float = STALL_S, hello_s: float = HELLO_S,
-                 pace: Callable[[int], None] | None = None, now: Callable[[], float] = lambda: 0.0) -> None:
+                 pace: Callable[[int], None] | None = None, now: Callable[[], float] = lambda: 0.0,
+                 vanish_grace_s: float = VANISH_GRACE_S) -> None:
         self.s = s
         self.t = transport
         self.world = World(s)
@@ -84,9 +89,13 @@ class Clock:
         self.gone: set[str] = set()
         self.departed: list[str] = []  # left after the previous tick; removed from the world now
         self.vanished_at: dict[str, float] = {}
+        self.vanish_grace_s = vanish_grace_s
+        self.killed: set[str] = set()  # out of the run by a kill or restart fault (may rejoin)
+        self.moved: set[str] = set()  # static agents a fault moved: their truth goes out this tick
         self.phase = "hello"  # "hello" -> "done" -> ("hello" | "over")
         self.since = 0.0  # wall time the current wait began
         self.resent_at = 0.0  # wall time the rows and readings of this tick were last (re)published
+        self.resent: dict[str, int] = {}  # key -> resends (see stats)
         self.announced: dict[str, list[tuple[str, msgspec.Struct]]] = {}  # agent -> what it got this tick
         self.over = False
         # [deployment]: beacons that may still join, and whether the run ends once nothing can happen
@@ -225,6 +234,8 @@ class Clock:
         for agent in sorted(self.outstanding):
             for kind, message in self.announced.get(agent, ()):
                 self.t.publish(kind, agent, message)
+                key = self.t.key(kind, agent)
+                self.resent[key] = self.resent.get(key, 0) + 1
 
     def _crashes(self, now: float) -> None:
         for agent in sorted(self.gone):
@@ -232,7 +243,7 @@ class Clock:
                 self.gone.discard(agent)
                 continue
             self.vanished_at.setdefault(agent, now)
-            if agent not in self.done and now - self.vanished_at[agent] > VANISH_GRACE_S:
+            if agent not in self.done and now - self.vanished_at[agent] >= self.vanish_grace_s:
                 self._drop(agent)
                 self.gone.discard(agent)
                 self.vanished_at.pop(agent, None)
@@ -280,9 +291,10 @@ class Clock:
             message = msgspec.structs.replace(message, row=message.agent in rows, final=final)
             self.t.publish(keys.SENSE, message.agent, message)
             self.announced.setdefault(message.agent, []).append((keys.SENSE, message))
-        for message in w.truth(sim_ns, self.joined):
+        for message in w.truth(sim_ns, self.joined | self.moved):
             self.t.publish(keys.TRUTH, message.id, message)
         self.joined = set()
+        self.moved = set()
         self.expected = sorted(expected)
         self.outstanding = set(expected)  # expected, live, no Done yet
         self.done = {}
@@ -333,8 +345,63 @@ class Clock:
             self.wake.pop(agent, None)
         for parent, spawn in spawns:
             self._join(parent, spawn)
+        self._faults()
         w.update_links()
         self.phase = "hello"
+
+    def _faults(self) -> None:
+        """Apply and record the faults due at this (new) tick; bring restarted agents back."""
+        w, tick = self.world, self.tick
+        for f in w.faults.due(tick):
+            what = world_faults.describe(f)
+            agent = getattr(f, "agent", None)
+            if agent is not None and (agent not in w.agents or (agent not in self.live and agent not in self.killed)):
+                self._control("fault", agent, f"{what}; not applied: {agent} is not in the run at tick {tick}")
+                continue
+            if isinstance(f, (scn.KillFault, scn.RestartFault)):
+                if agent in self.killed:
+                    self._control("fault", agent, f"{what}; not applied: {agent} is down already")
+                    continue
+                self._control("fault", agent, f"{what} at tick {tick}")
+                self._drop(agent)
+                self.wake.pop(agent, None)
+                self.killed.add(agent)
+                self._control("killed", agent, f"{type(f).__struct_config__.tag} fault at tick {tick}")
+            elif isinstance(f, (scn.DisplaceFault, scn.KidnapFault)):
+                before = [round(float(c), 6) for c in w.poses[w.index[agent]]]
+                if isinstance(f, scn.KidnapFault):
+                    w.place(agent, f.pose)
+                else:
+                    w.place(agent, f.to if f.to is not None else (before[0] + f.by[0], before[1] + f.by[1]))
+                after = [round(float(c), 6) for c in w.poses[w.index[agent]]]
+                if w.agents[agent].body == "static":
+                    self.moved.add(agent)
+                self._control("fault", agent, f"{what}: true pose {before} -> {after}; its belief is unchanged")
+            else:
+                self._control("fault", agent or "world", f"{what} from tick {tick}")
+        for agent in w.faults.rejoins(tick):
+            if agent in self.killed:
+                self._rejoin(agent)
+
+    def _rejoin(self, agent: str) -> None:
+        """A restarted agent's fresh process joins at this tick, cold: its scenario entry."""
+        w = self.world
+        self.killed.discard(agent)
+        a = w.agents[agent]
+        a.joined = self.tick  # no odometry at its first tick, like any joiner
+        self.live.append(agent)
+        self.gone.discard(agent)
+        self.vanished_at.pop(agent, None)
+        self.hello.discard(agent)
+        self.awaiting.add(agent)
+        self.joined.add(agent)
+        self.seq_of.pop(agent, None)  # a fresh process numbers its transmissions from 0
+        pose = tuple(float(c) for c in w.poses[w.index[agent]])
+        self._control("fault", agent, f"restart: {agent} rejoins at tick {self.tick} as a fresh process")
+        self.t.publish(keys.JOIN, agent, Join(
+            sim_ns=self.sim_ns, tick=self.tick, id=agent, kind=a.kind, behaviour=a.behaviour.name,  # type: ignore[arg-type]
+            parent="", spec=msgspec.to_builtins(a.spec), pose=pose,  # type: ignore[arg-type]
+        ))
 
     def _join(self, parent: str, spawn: Spawn) -> None:
         """Add ``parent``'s spawned agent at this tick, or refuse it (recorded, the run goes on)."""
@@ -376,7 +443,12 @@ class Clock:
         ))
 
     def stats(self) -> Stats:
-        return Stats(sim_ns=self.sim_ns, process="world", published=self.t.published(), malformed=self.t.malformed)
+        """The world's Stats: a resend counts once (it is the same message, by the wall clock:
+        the digest counts it once too, recordings.digest)."""
+        published = self.t.published()
+        for key, n in self.resent.items():
+            published[key] -= n
+        return Stats(sim_ns=self.sim_ns, process="world", published=published, malformed=self.t.malformed)
 
 
 def _pid() -> int:

@@ -30,6 +30,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
     parser.add_argument("--connect", type=endpoint, default=None, metavar="ENDPOINT", help="use an existing Zenoh router (e.g. tcp/127.0.0.1:7447)")
     parser.add_argument("--inproc", action="store_true", help="run every agent inside this one process (same recording digest, no Zenoh)")
+    parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                        help="a scripted fault, KIND[:AGENT]@AT[,KEY=VALUE...] (e.g. kill:b2@5, hang:r1@3,wall=2; "
+                             "repeatable; the grammar of the scenario's [[faults]], see the README)")
     parser.add_argument("--live", type=port, nargs="?", const=LIVE_PORT, default=None, metavar="PORT",
                         help=f"serve the run to Foxglove while it runs: ws://127.0.0.1:PORT (default {LIVE_PORT}; 0 picks a free port)")
     parser.add_argument("--foxglove", type=Path, default=None, metavar="FILE",
@@ -94,6 +97,8 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
     from launcher import runner
 
     s = scn.with_overrides(s, seed=args.seed, duration=args.duration)
+    if args.fault:
+        s = scn.with_faults(s, args.fault)
     out = args.out if args.out is not None else runner.default_out(s)
     _check_viewers(out, args)
     _check_out(out)
