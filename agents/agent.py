@@ -39,13 +39,16 @@ def core(transport: Any, s: scn.Scenario, agent: Any, kind: str, join_ns: int = 
     )
 
 
-def from_join(join: Join) -> tuple[Any, str]:
-    """The scenario Struct and kind of an agent that joined at run time."""
+def from_join(join: Join, s: scn.Scenario | None = None) -> tuple[Any, str]:
+    """The scenario Struct and kind of an agent that joined at run time: a scenario agent's own
+    entry when it is one (a restarted agent: cold, as the scenario started it), else the spawn's."""
+    if s is not None and join.id in scn.agent_ids(s):
+        return find(s, join.id)
     return scn.agent(join.kind, join.spec, source=join.id), join.kind
 
 
 def main(connect: str, run: str, s: scn.Scenario, agent: str, join: Join | None = None) -> None:
     """Body of one agent process: a scenario agent, or (``join``) one spawned at run time."""
-    struct, kind = from_join(join) if join is not None else find(s, agent)
+    struct, kind = from_join(join, s) if join is not None else find(s, agent)
     join_ns = join.sim_ns if join is not None else 0
     lockstep.serve(connect, run, lambda bus: core(bus, s, struct, kind, join_ns))

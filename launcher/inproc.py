@@ -125,7 +125,7 @@ def execute_inproc(
     def on_join(key: str, payload: bytes) -> None:
         join = launcher.decode(payload, messages.Join, key)
         if join is not None and join.id not in cores:
-            agent, kind = agent_entry.from_join(join)
+            agent, kind = agent_entry.from_join(join, s)
             start(agent, kind, join.sim_ns)
 
     launcher.subscribe(keys.key(run, keys.CLOCK), on_tick)

@@ -21,6 +21,7 @@ import numpy as np
 from agents import behaviours, paths
 from agents import localization as loc
 from agents import scenario as scn
+from agents.localization.integrity import checked_fix
 from bus import lockstep
 from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
 
@@ -82,17 +83,28 @@ class RobotBehaviour:
                 self.asked[reading.beacon] = (tick, wait if last is None else min(2 * wait, REQUEST_RETRY_MAX_TICKS))
         return wanted
 
-    def _fix(self, sense: Sense):
-        """ToTal fix from the bearings to known beacons, or None (fewer than 3, or invalid)."""
+    def _fix(self, sense: Sense, events: list[tuple[str, dict[str, Any]]]):
+        """ToTal fix from the bearings to known beacons, or None (fewer than 3, or invalid). With
+        4 or more, bearings that contradict each other (a beacon moved since it said where it is)
+        refuse the fix (``fix_inconsistent``), or with 5 or more leave the culprit out
+        (``beacons_excluded``): :func:`agents.localization.integrity.checked_fix`."""
         seen = [b for b in sense.bearings if b.beacon in self.known]
         if len(seen) < 3:
             return None
         beacons = np.array([self.known[b.beacon][0] for b in seen])
         beacon_var = np.array([self.known[b.beacon][1] for b in seen])
         bearings = np.array([b.angle for b in seen])
-        estimate = loc.localize(
-            beacons, bearings, beacon_var, self.scenario.sensors.bearing_var, method=self.scenario.localization.method
-        )
+        settings = self.scenario.localization
+        if not settings.integrity:
+            estimate = loc.localize(beacons, bearings, beacon_var, self.scenario.sensors.bearing_var, method=settings.method)
+            return estimate if estimate.valid and np.all(np.isfinite(estimate.covariance)) else None
+        checked = checked_fix(beacons, bearings, beacon_var, self.scenario.sensors.bearing_var, method=settings.method)
+        estimate = checked.estimate
+        if checked.excluded:
+            events.append(("beacons_excluded", {"beacons": [seen[i].beacon for i in checked.excluded],
+                                                "chi2": checked.chi2, "kept": len(seen) - len(checked.excluded)}))
+        elif checked.chi2 is not None and not estimate.valid:
+            events.append(("fix_inconsistent", {"beacons": [b.beacon for b in seen], "chi2": checked.chi2}))
         if not estimate.valid or not np.all(np.isfinite(estimate.covariance)):
             return None
         return estimate
@@ -101,7 +113,8 @@ class RobotBehaviour:
                  events: list[tuple[str, dict[str, Any]]]) -> bool:
         """Predict the EKF with the odometry, ask for the beacons it sees but does not know, and
         fuse a ToTal fix when the filter's covariance exceeds the trigger; True if a fix was
-        fused. A fix that fails numerically is skipped and counted (``localization_failed``)."""
+        fused. A fix that fails numerically is skipped and counted (``localization_failed``); one
+        the filter's gate rejects is recorded (``fix_rejected``), as is a reset (``filter_reset``)."""
         if sense is None:
             return False
         if sense.odometry is not None:
@@ -115,8 +128,18 @@ class RobotBehaviour:
         if not loc.covariance_trigger(self.ekf.P, self.scenario.localization.trigger):
             return False
         try:
-            estimate = self._fix(sense)
-            return estimate is not None and bool(self.ekf.update(estimate.pose, estimate.covariance))
+            estimate = self._fix(sense, events)
+            if estimate is None:
+                return False
+            resets = self.ekf.resets
+            fused = bool(self.ekf.update(estimate.pose, estimate.covariance))
+            # The gate's decisions are recorded: a rejected fix, and a reset on agreeing rejected
+            # ones (the filter was lost: kidnapped, restarted cold, or after a slip).
+            if self.ekf.resets > resets:
+                events.append(("filter_reset", {"resets": self.ekf.resets, "pose": [float(c) for c in estimate.pose]}))
+            elif not fused:
+                events.append(("fix_rejected", {"rejections": self.ekf.rejections, "pose": [float(c) for c in estimate.pose]}))
+            return fused
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
             self.failed_fixes += 1
             events.append(("localization_failed", {"count": self.failed_fixes, "error": f"{type(exc).__name__}: {exc}"}))

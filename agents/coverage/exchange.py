@@ -14,7 +14,8 @@ entries changed in ``(base, now]``:
   ``base <= have``); an ack with ``have < upto`` tells the sender a delta was lost.
 
 Invariant: a peer's map is above the sender's map at version ``acked`` (both only grow), so
-nothing is lost for good — every change after ``acked`` is in every later delta until acked.
+nothing is lost for good — every change after ``acked`` is in every later delta until acked. A
+peer that restarts cold acknowledges less than before: the sender starts again from what it holds.
 Pure: numpy and the message Structs, no I/O; the wiring is :mod:`agents.behaviours.coverage`.
 """
 
@@ -228,8 +229,17 @@ class MapExchange:
         return m, ack
 
     def acknowledged(self, name: str, ack: MapAck, tick: int) -> None:
-        """Peer ``name`` holds our map up to ``ack.have``; a gap (``have < upto``) means resend from there."""
+        """Peer ``name`` holds our map up to ``ack.have``; a gap (``have < upto``) means resend from there.
+
+        A ``have`` below what the peer acknowledged before means it lost our map: it restarted
+        with a cold state (a live peer's ``have`` only grows, and one link keeps its acks in
+        order). Then everything after ``have`` is sent again — the whole map for ``have = -1``.
+        """
         p = self.peer(name)
+        if ack.have < p.acked:
+            p.acked = p.sent = ack.have
+            p.progress = tick
+            return
         if ack.have > p.acked:
             p.acked = ack.have
             p.progress = tick

@@ -38,6 +38,11 @@ where a deployer robot really drops it (``carried``, :mod:`agents.deployment.auc
 the partner records the task ``dropped`` after ``params.PARTNER_TIMEOUT`` silent ticks. A dead
 partner stops the leader's consensus: the attempt times out and is retried, then dropped.
 
+**Dead voters.** A voter that leaves ``params.SILENT_VOTER_CLAIMS`` claims in a row unanswered
+is presumed dead (event ``presumed_dead``) and is no longer asked: without this, one killed
+beacon blocked every claim near it, and the growth stopped. It stays in the taken set (its body
+is still there), and anything heard from it makes it a voter again.
+
 **Repair.** A task with no acceptable point whose neighbourhood (the sample points within
 2 d_max of both designers, on the variance map of the beacons the leader knows) still has holes
 is retried with the exclusion radius shrunk by ``repair_shrink`` (down to ``repair_floor`` of it),
@@ -247,6 +252,7 @@ class Designer:
         self.wanting: dict[str, int] = {}  # beacon -> times asked for (``Announce.want``)
         self.want_at = 0
         self.needed: set[str] = set()  # beacons a task asked for in this step
+        self.unanswered: dict[str, int] = {}  # voter -> claims in a row it left unanswered
         self._sample: np.ndarray | None = None
         if anchor:
             for task in _anchor_tasks(me, anchors or {me: tuple(self.designed)}):
@@ -347,6 +353,7 @@ class Designer:
         refuses: dict[str, list[Refuse]] = {}
         votes: dict[str, list[tuple[str, Vote]]] = {}
         for src, body in received:
+            self.unanswered.pop(src, None)  # heard: alive, a voter again
             if isinstance(body, Announce):
                 self._hear_announce(src, body, tick)
             elif isinstance(body, Offer):
@@ -716,8 +723,10 @@ class Designer:
         reach = self.s.d_max + task.separation
         # Only beacons heard from vote: one known only from a release may never have joined (its
         # drop refused); it keeps its place in the taken set all the same.
+        # One presumed dead (module doc) is not asked.
         task.voters = tuple(sorted(b for b, k in self.known.items()
-                                   if k.heard and k.where() is not None and np.linalg.norm(k.where() - point) <= reach))
+                                   if k.heard and k.where() is not None and np.linalg.norm(k.where() - point) <= reach
+                                   and self.unanswered.get(b, 0) < P.SILENT_VOTER_CLAIMS))
         task.votes = {}
         task.status, task.started = "claim", tick
         self.claims[key] = KnownClaim(task.claim, self.me, tick)
@@ -743,6 +752,10 @@ class Designer:
             self._place(task, tick, out)
             return
         if tick - task.started > P.CLAIM_TICKS:
+            for voter in missing:
+                self.unanswered[voter] = self.unanswered.get(voter, 0) + 1
+                if self.unanswered[voter] == P.SILENT_VOTER_CLAIMS:
+                    out.events.append(("presumed_dead", {"beacon": voter, "claims": P.SILENT_VOTER_CLAIMS, "task": task.key}))
             self._withdraw(task, f"no vote within {P.CLAIM_TICKS} ticks from {', '.join(missing)}", tick, out)
             return
         out.transmit.append(("*", Claim(info, tuple(missing))))

@@ -111,6 +111,12 @@ AGREE_TICKS = 60
 CLAIM_TICKS = 40
 """A claim not answered by every voter within this many ticks is withdrawn."""
 
+SILENT_VOTER_CLAIMS = 2
+"""A voter that left this many claims in a row unanswered (each asked again and again for
+``CLAIM_TICKS`` ticks: over a lossy radio a live beacon answers one of them) is presumed dead and
+no longer asked to vote; it still stands where it was (the taken set keeps it) and is asked
+again as soon as anything of it is heard."""
+
 CLAIM_LEASE = 150
 """A pending claim not heard of for this many ticks may have been placed: it counts as a beacon."""
 

@@ -62,6 +62,7 @@ Loading and validation are :mod:`agents.scenario.load`, the canonical encoding
     [localization]
     trigger = 0.02                # m: update when sqrt(P_xx + P_yy) exceeds it
     method = "best"               # "best" | "fused" | "lsq" (agents.localization.fusion)
+    integrity = true              # check a fix from >= 4 beacons for contradicting bearings first
 
 Facts derived from a scenario: :func:`n_ticks`, :func:`tick_time_ns`, :func:`agent_ids`,
 :func:`describe` (string metadata for the recording), :func:`loss_model`, :func:`mission_contains`.
@@ -324,10 +325,14 @@ class Radio(_Schema):
 
 
 class Localization(_Schema):
-    """EKF update trigger (m, on the filter's own covariance) and the >3-beacon method."""
+    """EKF update trigger (m, on the filter's own covariance), the >3-beacon method, and whether a
+    fix from 4 or more beacons is checked for bearings that contradict each other first
+    (``integrity``: :mod:`agents.localization.integrity`; off, for comparison, every fix goes to
+    the filter's gate)."""
 
     trigger: Positive = thesis.TRIGGER_THRESHOLD
     method: Literal["best", "fused", "lsq"] = "best"
+    integrity: bool = True
 
 
 # --------------------------------------------------------------------------- deployment

@@ -294,6 +294,31 @@ def test_unacknowledged_first_contact_is_resent_whole():
     assert d.base == -1 and len(unpack(d)["cells"]) == int(np.count_nonzero(m.known))
 
 
+def test_a_peer_that_restarts_cold_gets_the_whole_map_again():
+    x = MapExchange(C, V)
+    m0 = empty_map(C, V)
+    m = record_samples(m0, [1, 2, 3], [0.1, 0.2, 0.3], 1, A)
+    x.note(m0, m, 1)
+    y = MapExchange(C, V)
+    _, ack = y.receive("x", x.delta("y", m, 1, 1))
+    x.acknowledged("y", ack, 1)
+    assert x.delta("y", m, 1, 2) is None  # y holds everything
+    # y restarts: a fresh exchange and an empty map; x's next delta, from what y acknowledged
+    # before, carries nothing y can use, and y's ack says it holds nothing of x's map
+    m4 = record_samples(m, [4], [0.4], 4, A)
+    x.note(m, m4, 4)
+    fresh = MapExchange(C, V)
+    d = x.delta("y", m4, 4, 4)
+    assert d.base == 1
+    got, ack = fresh.receive("x", d)
+    assert ack.have == -1
+    x.acknowledged("y", ack, 4)
+    whole = x.delta("y", m4, 4, 5)
+    assert whole.base == -1 and sorted(unpack(whole)["cells"].tolist()) == [1, 2, 3, 4]
+    r, ack = fresh.receive("x", whole)
+    assert ack.have == 4 and maps_equal(merge(merge(empty_map(C, V), got), r), m4)
+
+
 # --------------------------------------------------------------------------- semilattice: order and repeats
 
 
