@@ -44,6 +44,8 @@ REQUEST_RETRY_MAX_TICKS = 80
 #: A robot asks for positions only while it knows fewer than this many of the beacons it sees
 #: (ToTal needs 3; one more keeps a choice of triplet), and only for the missing number.
 KNOWN_IN_VIEW = 4
+#: The events of a robot's localization (any robot that localizes records them).
+LOCALIZATION_EVENTS = ("localization_failed", "fix_rejected", "filter_reset", "fix_inconsistent", "beacons_excluded")
 #: Initial pose covariance: the robot starts from a known pose (thesis Sec. 6.1.1).
 INITIAL_VARIANCE = 1e-6
 

@@ -3,7 +3,14 @@
 Pure numpy; no I/O. Every function is vectorized over leading shapes where it makes sense.
 """
 
-from agents.localization.covariance import VarianceMap, predicted_bearings, total_covariance, total_jacobian, variance_map
+from agents.localization.covariance import (
+    VarianceMap,
+    predicted_bearings,
+    total_covariance,
+    total_covariance_unscented,
+    total_jacobian,
+    variance_map,
+)
 from agents.localization.ekf import GATE_99, IntermittentEKF, covariance_trigger, error_trigger
 from agents.localization.fusion import METHODS, Estimate, localize, triplets
 from agents.localization.geometry import bearings_to, wrap_angle
@@ -31,6 +38,7 @@ __all__ = [
     "predicted_bearings",
     "total",
     "total_covariance",
+    "total_covariance_unscented",
     "total_jacobian",
     "triplets",
     "unicycle",

@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from agents.localization.checks import as_array, broadcast_leading, nonnegative
-from agents.localization.geometry import bearings_to
+from agents.localization.geometry import bearings_to, wrap_angle
 from agents.localization.total import total
 
 _BLOCK = 8192
@@ -163,6 +163,76 @@ def total_covariance(beacons: np.ndarray, bearings: np.ndarray, beacon_var, bear
         s = _equation_variances(kind, bvar, avar, u, v, r2)
         cols, det = _adjugate(u, v)
         return _sandwich(cols, det, s)
+
+
+#: Sigma-point spread of :func:`total_covariance_unscented`: sqrt(n + kappa) with n + kappa = 3
+#: (Julier & Uhlmann's choice kappa = 3 - n, which matches the Gaussian's fourth moment per input).
+UT_SPREAD = np.sqrt(3.0)
+
+
+def total_covariance_unscented(beacons: np.ndarray, bearings: np.ndarray, beacon_var, bearing_var) -> np.ndarray:
+    """Unscented (sigma-point) covariance of ToTal's (x, y, theta), centred on ToTal's estimate.
+
+    The first-order covariance (:func:`total_covariance`) is evaluated at the *noisy* estimate; near
+    the beacons' circumcircle, where det(A) (and ToTal's D) -> 0, the estimate's own covariance is
+    far too small (median 2-D NEES ~3-7 at 0.1 R from the circle, ~1500 at 0.01 R, Table 2 beacons,
+    sigma_A^2 = 0.001). Here every uncertain input z_k (bearing a_i; beacon coordinate along a
+    column of the square root of Sigma_Bi) is moved by +-sqrt(3) sigma_k and the exact ToTal map
+    (Eqs. 15-18) re-evaluated:
+
+        d_k^+- = T(z +- sqrt(3) sigma_k e_k) - T(z),        Cov = sum_k (d_k^+ d_k^+T + d_k^- d_k^-T) / 6
+
+    (the unscented transform with n + kappa = 3, Julier & Uhlmann 2004, centred on the estimate
+    T(z) rather than the sigma-point mean, which is the more conservative choice). For a linear map
+    this equals J Sigma J^T exactly, so far from the circle it agrees with :func:`total_covariance`
+    to second order; towards the circle the sigma points feel the curvature of ToTal and the
+    covariance grows with the estimate's actual spread (median 2-D NEES ~0.9 at 0.1 R, ~2.3 at
+    0.01 R; see tests/agents/localization/test_consistency.py).
+
+    Parameters and returns as :func:`total_covariance`: beacons (..., 3, 2), bearings (..., 3),
+    beacon_var scalar, (..., 3) or (..., 3, 2, 2), bearing_var scalar or (..., 3)
+    -> (..., 3, 3); NaN where ToTal is invalid at the estimate or at any sigma point (a sigma point
+    across the circumcircle: the fix carries no usable information).
+    """
+    beacons = as_array(beacons, "beacons", trailing=(3, 2))
+    bearings = as_array(bearings, "bearings", trailing=(3,))
+    lead = broadcast_leading("beacons", beacons.shape[:-2], "bearings", bearings.shape[:-1])
+    kind, bvar = _beacon_terms(beacon_var, lead)
+    avar = _bearing_terms(bearing_var, lead)
+    b = np.broadcast_to(beacons, lead + (3, 2))
+    a = np.broadcast_to(bearings, lead + (3,))
+    # Perturbations: (K, ..., 3, 2) on the beacons and (K, ..., 3) on the bearings.
+    db, da = [], []
+    for i in range(3):
+        e = np.zeros(lead + (3,))
+        e[..., i] = UT_SPREAD * np.sqrt(avar[..., i])
+        db.append(np.zeros(lead + (3, 2)))
+        da.append(e)
+    if np.any(bvar > 0):
+        if kind == "iso":
+            root = np.sqrt(bvar)[..., None, None] * np.eye(2)  # (..., 3, 2, 2), columns are the square-root axes
+        else:
+            w, vec = np.linalg.eigh(bvar)
+            root = vec * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+        for i in range(3):
+            for col in range(2):
+                e = np.zeros(lead + (3, 2))
+                e[..., i, :] = UT_SPREAD * root[..., i, :, col]
+                db.append(e)
+                da.append(np.zeros(lead + (3,)))
+    db = np.stack(db)
+    da = np.stack(da)
+    centre = total(b, a)
+    x0 = np.concatenate([centre.position, centre.heading[..., None]], axis=-1)  # (..., 3)
+    cov = np.zeros(lead + (3, 3))
+    for sign in (1.0, -1.0):
+        sig = total(b + sign * db, a + sign * da)
+        d = np.concatenate([sig.position, sig.heading[..., None]], axis=-1) - x0  # (K, ..., 3)
+        d[..., 2] = wrap_angle(d[..., 2])
+        d = np.where(sig.valid[..., None], d, np.nan)
+        cov += np.einsum("k...i,k...j->...ij", d, d) / (2.0 * UT_SPREAD ** 2)
+    cov[~centre.valid] = np.nan
+    return cov
 
 
 class VarianceMap(NamedTuple):

@@ -14,12 +14,15 @@ from typing import NamedTuple
 import numpy as np
 
 from agents.localization import params
-from agents.localization.covariance import total_covariance
+from agents.localization.covariance import total_covariance_unscented
 from agents.localization.ekf import IntermittentEKF, covariance_trigger, error_trigger
 from agents.localization.fusion import METHODS, localize
 from agents.localization.geometry import bearings_to, wrap_angle
 from agents.localization.motion import dead_reckoning
 from agents.localization.total import total
+
+#: Margin (m) of "worse than dead reckoning" in :func:`excess_over_dead_reckoning`'s figure.
+WORSE_MARGIN = 0.1
 
 ESTIMATORS = ("dead_reckoning", "total", "ekf_error_trigger", "ekf_covariance_trigger", "ekf_every_step")
 
@@ -35,7 +38,13 @@ class Run(NamedTuple):
 def simulate_run(rng: np.random.Generator, beacons: np.ndarray, bearing_var: float = params.BEARING_VAR,
                  speed_var: float = params.ODOMETRY_SPEED_VAR, threshold: float = params.TRIGGER_THRESHOLD,
                  slip: bool = True, dt: float = params.DT) -> Run:
-    """Simulate the typical trajectory once and run every estimator on the same readings."""
+    """Simulate the typical trajectory once and run every estimator on the same readings.
+
+    The EKFs observe ToTal's pose with its unscented covariance (``total_covariance_unscented``):
+    the first-order one at the noisy estimate is far too small near the beacons' circle, which
+    made the covariance-triggered EKF > 0.1 m worse than dead reckoning before the slip in ~9-12 %
+    of runs (see ``excess_over_dead_reckoning``).
+    """
     v, omega = params.typical_trajectory(dt)
     steps = v.size
     pose0 = np.zeros(3)
@@ -48,7 +57,7 @@ def simulate_run(rng: np.random.Generator, beacons: np.ndarray, bearing_var: flo
     bearings = bearings_to(truth[1:], beacons) + rng.normal(0.0, np.sqrt(bearing_var), (steps, 3))
     tri = total(np.broadcast_to(beacons, (steps, 3, 2)), bearings)
     observed = np.concatenate([tri.position, tri.heading[:, None]], axis=1)
-    obs_cov = total_covariance(np.broadcast_to(beacons, (steps, 3, 2)), bearings, 0.0, bearing_var)
+    obs_cov = total_covariance_unscented(np.broadcast_to(beacons, (steps, 3, 2)), bearings, 0.0, bearing_var)
 
     estimates = {"dead_reckoning": dead_reckoning(pose0, v_meas, omega_meas, dt)}
     total_poses = np.vstack([pose0, observed])
@@ -78,6 +87,20 @@ def simulate_run(rng: np.random.Generator, beacons: np.ndarray, bearing_var: flo
 def position_errors(run: Run) -> dict[str, np.ndarray]:
     """Euclidean position error per step (T,) of each estimator (NaN where ToTal was invalid)."""
     return {name: np.hypot(*(poses[1:, :2] - run.truth[1:, :2]).T) for name, poses in run.estimates.items()}
+
+
+def excess_over_dead_reckoning(run: Run, name: str = "ekf_covariance_trigger",
+                               before: int = params.SLIP_STEPS[0] - 1) -> float:
+    """Largest excess (m) of ``name``'s position error over dead reckoning's in steps 1..``before``.
+
+    The default window ends before the wheel slip (the thesis counts iterations from 1, the slip
+    at t = 23 first corrupts the pose after step 23): there dead reckoning is only drifting, and
+    a filter that is much worse than it has adopted a bad fix (Sec. 6.1.3: near the beacons'
+    circle, dead reckoning is to be preferred). errors: (T,) per estimator, see
+    :func:`position_errors`.
+    """
+    errors = position_errors(run)
+    return float(np.max(errors[name][:before] - errors["dead_reckoning"][:before]))
 
 
 def multi_beacon_comparison(rng: np.random.Generator, runs: int, bearing_var: float = params.BEARING_VAR) -> dict:
@@ -116,9 +139,11 @@ def run(out: Path, seed: int = 0, runs: int = 100, figures: bool = True) -> dict
     errors = {name: [] for name in ESTIMATORS}
     updates = {name: [] for name in ("ekf_error_trigger", "ekf_covariance_trigger", "ekf_every_step")}
     first = None
+    worse_before_slip = 0
     for _ in range(runs):
         result = simulate_run(rng, beacons)
         first = first or result
+        worse_before_slip += excess_over_dead_reckoning(result) > WORSE_MARGIN
         for name, err in position_errors(result).items():
             errors[name].append(err)
         for name, used in result.updates.items():
@@ -133,6 +158,9 @@ def run(out: Path, seed: int = 0, runs: int = 100, figures: bool = True) -> dict
         }
         if name in updates:
             methods[name]["updates"] = float(np.mean(updates[name]))
+    # Fraction of runs in which the covariance-triggered EKF is > WORSE_MARGIN worse than dead
+    # reckoning at some step before the slip.
+    methods["ekf_covariance_trigger"]["worse_than_dead_reckoning_before_slip"] = worse_before_slip / runs
     metrics = {
         "runs": runs,
         "seed": seed,

@@ -234,7 +234,7 @@ class Clock:
         for agent in sorted(self.outstanding):
             for kind, message in self.announced.get(agent, ()):
                 self.t.publish(kind, agent, message)
-                key = self.t.key(kind, agent)
+                key = keys.key(self.t.run, kind, agent)
                 self.resent[key] = self.resent.get(key, 0) + 1
 
     def _crashes(self, now: float) -> None:

@@ -14,6 +14,7 @@ import pytest
 
 from agents import scenario as scn
 from agents.behaviours.deployer import Deployer, DeployerBehaviour
+from agents.behaviours.path_follower import LOCALIZATION_EVENTS
 from agents.deployment.auction import Bid
 from agents.deployment.messages import Announce
 from bus.messages import Radio
@@ -83,6 +84,11 @@ def run(tmp_path: Path, *, c1: int = 2, c2: int = 2, loss: str = 'model = "none"
     return [(d.key.split("/", 2)[2], d.message) for d in reader.messages(path)], path
 
 
+def job_events(records):
+    """The events of the auction and the placement (a robot's localization records its own too)."""
+    return [m for m in events(records) if m.kind not in LOCALIZATION_EVENTS]
+
+
 def events(records, kind=None):
     return [m for k, m in records if k.startswith("event/") and (kind is None or m.kind == kind)]
 
@@ -118,13 +124,13 @@ def test_the_nearer_robot_wins_drives_there_and_drops_the_beacon_where_it_is(tmp
     bids = {m.agent: m.data["cost"] for m in events(records, "bid") if m.tick < awarded.tick}  # the last ones
     assert set(bids) == {"r1", "r2"} and bids["r2"] < bids["r1"]
     errors = check_one_placement(records, "r2")
-    assert not [m for m in events(records) if m.agent == "r1" and m.kind != "bid"]  # never held a job
+    assert not [m for m in job_events(records) if m.agent == "r1" and m.kind != "bid"]  # never held a job
     print(f"placement error {errors['placement']:.4f} m, localization error at the drop {errors['localization']:.4f} m")
 
 
 def test_a_robot_with_capacity_zero_never_bids(tmp_path):
     records, _ = run(tmp_path, c2=0)
-    assert not [m for m in events(records) if m.agent == "r2"]
+    assert not [m for m in job_events(records) if m.agent == "r2"]
     sent = [m for k, m in records if k.startswith("radio/r2/")]
     assert sent and not [m for m in sent if isinstance(m.body, Bid)]  # it talks (position requests), never bids
     errors = check_one_placement(records, "r1")
@@ -170,6 +176,7 @@ def test_a_failing_fix_is_skipped_and_counted(monkeypatch):
         raise np.linalg.LinAlgError("singular")
 
     monkeypatch.setattr(path_follower.loc, "localize", broken)  # the localization deployers share
+    monkeypatch.setattr(path_follower, "checked_fix", broken)  # (through its integrity check)
     robot = robot_behaviour()
     robot.known = {b: ((0.1 * i, 0.2), 1e-4) for i, b in enumerate(("b1", "b2", "b3"), start=1)}
     robot.ekf.P = np.eye(3)  # far above the trigger: a fix is due
