@@ -404,11 +404,10 @@ def exception_record(exc: BaseException) -> dict[str, Any]:
 
 
 def _relative(filename: str) -> str:
+    """``filename`` from the project's package it is in (the innermost), else its base name."""
     parts = filename.replace(os.sep, "/").split("/")
-    for root in ("agents", "bus", "launcher", "recordings"):
-        if root in parts:
-            return "/".join(parts[len(parts) - 1 - parts[::-1].index(root):])
-    return parts[-1]
+    roots = [i for i, part in enumerate(parts[:-1]) if part in ("agents", "bus", "launcher", "recordings")]
+    return "/".join(parts[roots[-1]:]) if roots else parts[-1]
 
 
 def _radio_key(run: str, message: Radio) -> str | None:

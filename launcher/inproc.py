@@ -96,7 +96,6 @@ def execute_inproc(
                 progress(tick.tick, last)
 
     started: set[str] = set()  # every agent id that ran (a restarted one once)
-    ended: list[Any] = []  # cores a fault killed: like a killed process, they send no Stats
     owners: dict[str, _AgentOwner] = {}
 
     def start(agent: Any, kind: str, join_ns: int = 0) -> None:
@@ -116,11 +115,12 @@ def execute_inproc(
         launcher.publish(keys.CONTROL, "exited", exited(core.me, 1))
         clock.vanished(core.me)
 
-    def on_control(key: str, payload: bytes) -> None:
+    def on_killed(key: str, payload: bytes) -> None:
+        # A killed core goes as a killed process does: at once, without its Stats.
         control = launcher.decode(payload, messages.Control, key)
         if control is not None and control.process in cores:
             hub.detach(owners[control.process])
-            ended.append(cores.pop(control.process))
+            del cores[control.process]
 
     def on_join(key: str, payload: bytes) -> None:
         join = launcher.decode(payload, messages.Join, key)
@@ -130,7 +130,7 @@ def execute_inproc(
 
     launcher.subscribe(keys.key(run, keys.CLOCK), on_tick)
     launcher.subscribe(keys.wildcard(run, keys.JOIN), on_join)
-    launcher.subscribe(keys.key(run, keys.CONTROL, "killed"), on_control)
+    launcher.subscribe(keys.key(run, keys.CONTROL, "killed"), on_killed)
     launcher.publish(keys.HELLO, "launcher", messages.Hello(sim_ns=0, id="launcher", kind="launcher", pid=os.getpid()))
 
     run_t0 = time.monotonic()
