@@ -14,7 +14,7 @@ def as_array(value, name: str, *, trailing: tuple[int, ...] = (), finite: bool =
     if trailing and (array.ndim < len(trailing) or array.shape[array.ndim - len(trailing):] != trailing):
         want = "(..., " + ", ".join(map(str, trailing)) + ")"
         raise ValueError(f"{name}: expected shape {want}, got {array.shape}")
-    if finite and not np.all(np.isfinite(array)):
+    if finite and not np.isfinite(array).all():
         raise ValueError(f"{name}: contains NaN or infinite values")
     return array
 

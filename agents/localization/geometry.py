@@ -16,7 +16,7 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     others go through ``mod``.
     """
     angle = np.asarray(angle, dtype=np.float64)
-    if angle.size and np.all(np.abs(angle) <= 3.0 * np.pi):
+    if angle.size and (np.abs(angle) <= 3.0 * np.pi).all():  # the method: no dispatch through np.all
         wrapped = angle - _TWO_PI * (angle > np.pi)
         wrapped += _TWO_PI * (wrapped <= -np.pi)
         return wrapped

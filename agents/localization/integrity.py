@@ -10,8 +10,8 @@ filter, among the bearings of one tick:
 1. **detection**: the normalized residual of each bearing,
    ``z_i = wrap(theta_i - bearing_i(pose)) / sigma_i`` with ``sigma_i^2 = bearing_var +
    beacon_var_i / d_i^2`` (the beacon's position variance seen across the line of sight at
-   distance ``d_i``), at the pose that minimizes ``sum z_i^2`` (weighted least squares from the
-   fix, scipy's Levenberg–Marquardt): consistent if ``min sum z_i^2 <= chi2_{n-3}(1 - alpha)``
+   distance ``d_i``), at the pose that minimizes ``sum z_i^2`` (Gauss–Newton from the fix):
+   consistent if ``min sum z_i^2 <= chi2_{n-3}(1 - alpha)``
    (at a ToTal fix from one triplet the sum is not minimal, and not chi-square: its median was
    twice the chi-square's);
 2. **exclusion**, which needs ``n >= 5``: with 4 beacons any 3 fit exactly, so every subset is
@@ -26,16 +26,24 @@ Pure numpy/scipy; no I/O.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import stats
 
 from agents.localization.fusion import Estimate, localize
 from agents.localization.geometry import bearings_to, wrap_angle
 
 #: False-alarm probability of the consistency test on a fault-free fix.
 ALPHA = 1e-3
+
+
+@functools.lru_cache(maxsize=256)
+def chi2_bound(alpha: float, dof: int) -> float:
+    """The ``1 - alpha`` quantile of chi-square with ``dof`` degrees of freedom (scipy's ``ppf``
+    costs ~0.2 ms a call: a robot asks it at every checked fix)."""
+    return float(stats.chi2.ppf(1.0 - alpha, dof))
 
 
 class Checked(NamedTuple):
@@ -73,7 +81,7 @@ def checked_fix(beacons: np.ndarray, bearings: np.ndarray, beacon_var: np.ndarra
     if len(keep) <= 3 or not estimate.valid:
         return Checked(estimate, (), None)
     chi2 = _statistic(estimate, beacons, bearings, beacon_var, bearing_var, keep)
-    while chi2 > stats.chi2.ppf(1.0 - alpha, len(keep) - 3):
+    while chi2 > chi2_bound(alpha, len(keep) - 3):
         best = None
         if len(keep) >= 5:
             for j in range(len(keep)):
@@ -90,15 +98,34 @@ def checked_fix(beacons: np.ndarray, bearings: np.ndarray, beacon_var: np.ndarra
     return Checked(estimate, tuple(excluded), chi2)
 
 
+#: Gauss-Newton iterations of the minimum residual from a fix (it starts within noise of it).
+ITERATIONS = 4
+
+
 def _statistic(estimate: Estimate, beacons: np.ndarray, bearings: np.ndarray, beacon_var: np.ndarray,
                bearing_var: float, keep: list[int]) -> float:
-    """``min over the pose of sum z_i^2`` for the beacons ``keep``, from the fix's pose (inf if the
-    minimization fails numerically)."""
+    """``min over the pose of sum z_i^2`` for the beacons ``keep``, by Gauss–Newton from the fix's
+    pose with the analytic Jacobian of the bearings (d bearing / d(x, y, theta) =
+    (dy / d^2, -dx / d^2, -1)); inf if it fails numerically. A step that does not lower the sum
+    is not taken."""
     b, t, v = beacons[keep], bearings[keep], beacon_var[keep]
-    try:
-        fit = optimize.least_squares(lambda pose: residuals(pose, b, t, v, bearing_var), np.asarray(estimate.pose, dtype=float),
-                                     method="lm", max_nfev=50)
-    except (ValueError, np.linalg.LinAlgError):
-        return float("inf")
-    chi2 = float(fit.fun @ fit.fun)
-    return chi2 if np.isfinite(chi2) else float("inf")
+    pose = np.asarray(estimate.pose, dtype=float).copy()
+    z = residuals(pose, b, t, v, bearing_var)
+    best = float(z @ z)
+    for _ in range(ITERATIONS):
+        d = b - pose[:2]
+        d2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+        sigma = np.sqrt(bearing_var + v / d2)
+        # z = wrap(t - bearing(pose)) / sigma: dz/dq = -d bearing/dq / sigma
+        jacobian = -np.column_stack([d[:, 1] / d2, -d[:, 0] / d2, -np.ones(len(d2))]) / sigma[:, None]
+        try:
+            step = np.linalg.lstsq(jacobian, -z, rcond=None)[0]
+        except np.linalg.LinAlgError:
+            break
+        trial = pose + step
+        z_trial = residuals(trial, b, t, v, bearing_var)
+        value = float(z_trial @ z_trial)
+        if not value < best:
+            break
+        pose, z, best = trial, z_trial, value
+    return best if np.isfinite(best) else float("inf")
