@@ -222,16 +222,19 @@ def total_covariance_unscented(beacons: np.ndarray, bearings: np.ndarray, beacon
                 da.append(np.zeros(lead + (3,)))
     db = np.stack(db)
     da = np.stack(da)
-    centre = total(b, a)
-    x0 = np.concatenate([centre.position, centre.heading[..., None]], axis=-1)  # (..., 3)
+    k = len(db)
+    # One ToTal call for the centre and every sigma point (it works row by row: the same numbers
+    # as three calls, at a third of the per-call cost).
+    every = total(np.concatenate([b[None], b + db, b - db]), np.concatenate([a[None], a + da, a - da]))
+    x = np.concatenate([every.position, every.heading[..., None]], axis=-1)  # (1 + 2K, ..., 3)
+    x0, valid0 = x[0], every.valid[0]
     cov = np.zeros(lead + (3, 3))
-    for sign in (1.0, -1.0):
-        sig = total(b + sign * db, a + sign * da)
-        d = np.concatenate([sig.position, sig.heading[..., None]], axis=-1) - x0  # (K, ..., 3)
+    for half in (slice(1, 1 + k), slice(1 + k, 1 + 2 * k)):  # the + sigma points, then the -
+        d = x[half] - x0  # (K, ..., 3)
         d[..., 2] = wrap_angle(d[..., 2])
-        d = np.where(sig.valid[..., None], d, np.nan)
+        d = np.where(every.valid[half][..., None], d, np.nan)
         cov += np.einsum("k...i,k...j->...ij", d, d) / (2.0 * UT_SPREAD ** 2)
-    cov[~centre.valid] = np.nan
+    cov[~valid0] = np.nan
     return cov
 
 
