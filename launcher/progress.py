@@ -26,7 +26,8 @@ class TickProgress:
         self._bar: Any = None
         self._task: Any = None
         self._t0: float | None = None
-        self._phases: dict[str, Any] = {}
+        self._phase_tasks: dict[str, Any] = {}  # phase -> its rich task (on a terminal)
+        self._phases_shown: set[str] = set()  # phases whose plain line is out
         self._phase_t0 = time.monotonic()
 
     def _rtf(self, tick: int) -> float:
@@ -48,14 +49,14 @@ class TickProgress:
         """Start-up phase ``name`` has ``done`` of ``total`` parts up (agents alive, routers, ...)."""
         if self.tty:
             bar = self._open()
-            task = self._phases.get(name)
+            task = self._phase_tasks.get(name)
             if task is None:
-                task = self._phases[name] = bar.add_task(f"start-up: {name}", total=total, rtf="-")
+                task = self._phase_tasks[name] = bar.add_task(f"start-up: {name}", total=total, rtf="-")
             bar.update(task, completed=done, total=total)
             return
         finished = done >= total
-        if finished and self._phases.get(name) != "shown":
-            self._phases[name] = "shown"
+        if finished and name not in self._phases_shown:
+            self._phases_shown.add(name)
             took = time.monotonic() - self._phase_t0
             print(f"start-up: {name} {done}/{total} up at {took:.1f} s", file=self.stream, flush=True)
 

@@ -42,8 +42,6 @@ from agents.scenario.schema import (
 )
 
 _SPEC = re.compile(r"(?P<kind>[a-z]+)(?::(?P<agent>[^@,]+))?@(?P<at>[^,]+)(?:,(?P<rest>.*))?\Z", re.S)
-#: Kinds aimed at one agent (the others act on links or regions).
-AGENT_KINDS = tuple(kind for kind, struct in FAULT_KINDS.items() if "agent" in struct.__struct_fields__)
 
 
 def fault_tick(s: Scenario, fault: Any) -> int:

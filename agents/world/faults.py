@@ -34,26 +34,18 @@ class WorldFaults:
         self.s = s
         self._due: dict[int, list[Any]] = defaultdict(list)
         self._rejoin: dict[int, list[str]] = defaultdict(list)
-        self._blind: dict[int, dict[str, set[str]]] = defaultdict(lambda: defaultdict(set))
-        self._slip: dict[int, dict[str, np.ndarray]] = defaultdict(dict)
-        self._jam: dict[int, list[tuple[tuple[float, float], float]]] = defaultdict(list)
-        self._corrupt: dict[int, list[tuple[str | None, str | None]]] = defaultdict(list)
+        # Windows, not one entry per tick: a fault may hold for millions of ticks.
+        self._windows: dict[type, list[tuple[range, Any]]] = defaultdict(list)
         for f in s.faults:
             self._due[fault_tick(s, f)].append(f)
             if isinstance(f, scn.RestartFault):
                 self._rejoin[rejoin_tick(s, f)].append(f.agent)
-            elif isinstance(f, scn.BlindFault):
-                for tick in fault_window(s, f):
-                    self._blind[tick][f.agent].add(f.sensor)
-            elif isinstance(f, scn.SlipFault):
-                for tick in fault_window(s, f):
-                    self._slip[tick][f.agent] = self._slip[tick].get(f.agent, np.zeros(2)) + np.asarray(f.bias, dtype=float)
-            elif isinstance(f, scn.JamFault):
-                for tick in fault_window(s, f):
-                    self._jam[tick].append((f.center, f.radius))
-            elif isinstance(f, scn.CorruptFault):
-                for tick in fault_window(s, f):
-                    self._corrupt[tick].append((f.sender, f.receiver))
+            elif isinstance(f, (scn.BlindFault, scn.SlipFault, scn.JamFault, scn.CorruptFault)):
+                self._windows[type(f)].append((fault_window(s, f), f))
+
+    def _holding(self, kind: type, tick: int) -> list[Any]:
+        """The faults of ``kind`` whose window holds ``tick``, in scenario order."""
+        return [f for window, f in self._windows.get(kind, ()) if tick in window]
 
     def due(self, tick: int) -> list[Any]:
         """The faults that take effect at ``tick``, in scenario order."""
@@ -69,11 +61,17 @@ class WorldFaults:
         Applied after every sensor model has drawn its noise, so that a fault changes no other
         reading (nor any later draw).
         """
-        for agent, shift in self._slip.get(tick, {}).items():
+        shifts: dict[str, np.ndarray] = {}
+        for f in self._holding(scn.SlipFault, tick):
+            shifts[f.agent] = shifts.get(f.agent, np.zeros(2)) + np.asarray(f.bias, dtype=float)
+        for agent, shift in shifts.items():
             reading = fields.get(agent, {}).get("odometry")
             if reading is not None:
                 fields[agent]["odometry"] = (float(reading[0] + shift[0]), float(reading[1] + shift[1]))
-        for agent, blinded in self._blind.get(tick, {}).items():
+        blind: dict[str, set[str]] = defaultdict(set)
+        for f in self._holding(scn.BlindFault, tick):
+            blind[f.agent].add(f.sensor)
+        for agent, blinded in blind.items():
             into = fields.get(agent)
             if into is None:
                 continue
@@ -90,7 +88,8 @@ class WorldFaults:
     def links(self, tick: int, table: Any, positions: np.ndarray) -> None:
         """Mark the links of ``table`` (:class:`bus.channel.LinkTable` of ``tick``; agents at
         ``positions`` (N, 2)) that a ``jam`` or ``corrupt`` fault holds on."""
-        jams, corrupts = self._jam.get(tick), self._corrupt.get(tick)
+        jams = [(f.center, f.radius) for f in self._holding(scn.JamFault, tick)]
+        corrupts = [(f.sender, f.receiver) for f in self._holding(scn.CorruptFault, tick)]
         if not jams and not corrupts:
             return
         src, dst = table.src, table.dst
