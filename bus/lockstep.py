@@ -418,10 +418,25 @@ def _radio_key(run: str, message: Radio) -> str | None:
         return None
 
 
-def install_stop_signals(flag: threading.Event) -> None:
-    """SIGTERM sets ``flag`` (orderly stop); SIGINT is ignored (the launcher orchestrates)."""
+def install_stop_signals(flag: threading.Event, wake: Callable[[], None] | None = None) -> None:
+    """SIGTERM sets ``flag`` (orderly stop) and calls ``wake`` (to end a blocking wait at once);
+    SIGINT is ignored (the launcher orchestrates)."""
+
+    def on_term(*_: object) -> None:
+        flag.set()
+        if wake is not None:
+            wake()
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, lambda *_: flag.set())
+    signal.signal(signal.SIGTERM, on_term)
+
+
+#: What :func:`run_agent`'s inbox yields to end a wait (world gone, SIGTERM): no key is empty.
+_WAKE = ("", b"")
+#: Wall seconds an agent blocks on its inbox before it looks at its flags again. Only a safety
+#: net: the world's end and SIGTERM wake it at once. A short poll costs: 0.2 s took 0.6 ms of CPU
+#: per idle process per second here (0.1 ms at 5 s), 0.4 s/s over 667 sleeping beacons.
+IDLE_WAIT_S = 5.0
 
 
 def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None) -> str:
@@ -437,6 +452,11 @@ def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None) ->
     def on_alive(process: str, alive: bool) -> None:
         if process == "world" and not alive:
             world_gone.set()
+            bus.inbox.put(_WAKE)
+
+    def take(item: tuple[str, bytes]) -> None:
+        if item is not _WAKE:
+            core.take(*item)
 
     bus.watch_alive(on_alive, "world")
     core.start()
@@ -452,12 +472,12 @@ def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None) ->
                     break
                 raise _Stop("world gone")
             try:
-                core.take(*bus.inbox.get(timeout=0.1 if core.final_done else 0.2))
+                take(bus.inbox.get(timeout=0.1 if core.final_done else IDLE_WAIT_S))
             except queue.Empty:
                 continue
             while True:  # drain without blocking before stepping
                 try:
-                    core.take(*bus.inbox.get_nowait())
+                    take(bus.inbox.get_nowait())
                 except queue.Empty:
                     break
             core.poll()
@@ -480,6 +500,7 @@ def serve(connect: str, run: str, core_factory: Callable[[Any], AgentCore]) -> s
     install_stop_signals(stop)
     with session.client(connect) as zs:
         bus = session.Bus(zs, run, "agent")
+        install_stop_signals(stop, lambda: bus.inbox.put(_WAKE))
         try:
             core = core_factory(bus)
             bus.process = core.me

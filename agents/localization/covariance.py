@@ -26,7 +26,7 @@ import numpy as np
 
 from agents.localization.checks import as_array, broadcast_leading, nonnegative
 from agents.localization.geometry import bearings_to, wrap_angle
-from agents.localization.total import total
+from agents.localization.total import total, total_rows
 
 _BLOCK = 8192
 
@@ -201,6 +201,9 @@ def total_covariance_unscented(beacons: np.ndarray, bearings: np.ndarray, beacon
     avar = _bearing_terms(bearing_var, lead)
     b = np.broadcast_to(beacons, lead + (3, 2))
     a = np.broadcast_to(bearings, lead + (3,))
+    if kind == "iso":
+        _, _, cov = unscented_rows(b.reshape(-1, 6), a.reshape(-1, 3), bvar.reshape(-1, 3), avar.reshape(-1, 3))
+        return cov.reshape(lead + (3, 3))
     # Perturbations: (K, ..., 3, 2) on the beacons and (K, ..., 3) on the bearings.
     db, da = [], []
     for i in range(3):
@@ -236,6 +239,36 @@ def total_covariance_unscented(beacons: np.ndarray, bearings: np.ndarray, beacon
         cov += np.einsum("k...i,k...j->...ij", d, d) / (2.0 * UT_SPREAD ** 2)
     cov[~valid0] = np.nan
     return cov
+
+
+#: The sigma points of :func:`unscented_rows` as steps along the inputs (x1 y1 x2 y2 x3 y3 a1 a2
+#: a3): the centre, then +sqrt(3) sigma_k, then -sqrt(3) sigma_k, for the bearings first, then
+#: each beacon's x and y (the order of :func:`total_covariance_unscented`'s general path).
+_SIGMA_STEPS = np.concatenate([np.zeros((1, 9)), np.eye(9)[[6, 7, 8, 0, 1, 2, 3, 4, 5]], -np.eye(9)[[6, 7, 8, 0, 1, 2, 3, 4, 5]]]) * UT_SPREAD
+_SIGMA_INPUT = [0, 0, 1, 1, 2, 2]  # the beacon of each position input
+
+
+def unscented_rows(b: np.ndarray, a: np.ndarray, beacon_var: np.ndarray, bearing_var: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`total_covariance_unscented` for isotropic beacon variances, on rows and unchecked,
+    with ToTal at the centre too (a fix needs both: one ToTal call for everything).
+
+    b (K, 6) = x1 y1 x2 y2 x3 y3, a (K, 3), beacon_var (K, 3) (m^2), bearing_var (K, 3) (rad^2),
+    all finite and >= 0. Returns (pose (K, 3), valid (K,), covariance (K, 3, 3)) with pose and
+    valid of ToTal at the inputs and the covariance as in :func:`total_covariance_unscented`.
+    """
+    k = b.shape[0]
+    sigma = np.sqrt(np.concatenate([beacon_var[:, _SIGMA_INPUT], bearing_var], axis=1))  # (K, 9)
+    rows = np.concatenate([b, a], axis=1)[:, None, :] + _SIGMA_STEPS[None] * sigma[:, None, :]  # (K, 19, 9)
+    flat = rows.reshape(-1, 9)
+    out = total_rows(flat[:, :6], flat[:, 6:]).reshape(k, 19, 5)
+    x = out[..., :3]
+    x0, valid0 = x[:, 0], out[:, 0, 4] > 0.5
+    d = x[:, 1:] - x0[:, None, :]  # (K, 18, 3)
+    d[..., 2] = wrap_angle(d[..., 2])
+    d = np.where(out[:, 1:, 4:5] > 0.5, d, np.nan)
+    cov = np.einsum("kri,krj->kij", d, d) / (2.0 * UT_SPREAD ** 2)
+    cov[~valid0] = np.nan
+    return x0, valid0, cov
 
 
 class VarianceMap(NamedTuple):

@@ -23,16 +23,16 @@ Only misuse (wrong shapes, fewer than 3 beacons, an unknown method, negative var
 
 from __future__ import annotations
 
+import functools
 from itertools import combinations
 from typing import NamedTuple
 
 import numpy as np
 
 from agents.localization.checks import as_array
-from agents.localization.covariance import total_covariance_unscented
+from agents.localization.covariance import unscented_rows
 from agents.localization.ekf import GATE_99
 from agents.localization.geometry import wrap_angle
-from agents.localization.total import total
 
 METHODS = ("best", "fused", "lsq")
 
@@ -71,7 +71,15 @@ def chi2_9999(dof: int) -> float:
 
 def triplets(n: int) -> np.ndarray:
     """All index triplets of n beacons, (C(n, 3), 3)."""
-    return np.array(list(combinations(range(n), 3)), dtype=np.intp).reshape(-1, 3)
+    return _triplets(n).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _triplets(n: int) -> np.ndarray:
+    """:func:`triplets`, shared (read-only): a robot asks for them at every fix."""
+    out = np.array(list(combinations(range(n), 3)), dtype=np.intp).reshape(-1, 3)
+    out.flags.writeable = False
+    return out
 
 
 def localize(beacons: np.ndarray, bearings: np.ndarray, beacon_var, bearing_var, method: str = "best") -> Estimate:
@@ -112,20 +120,20 @@ def localize(beacons: np.ndarray, bearings: np.ndarray, beacon_var, bearing_var,
 def _localize(beacons: np.ndarray, bearings: np.ndarray, bvar: np.ndarray, avar: np.ndarray, method: str) -> Estimate:
     """:func:`localize` on checked, finite inputs: beacons (N, 2), bearings, bvar, avar (N,)."""
     n = beacons.shape[0]
-    idx = triplets(n)
-    tri = total(beacons[idx], bearings[idx])
-    cov = total_covariance_unscented(beacons[idx], bearings[idx], bvar[idx], avar[idx])
+    idx = _triplets(n)
+    # ToTal and its unscented covariance in one ToTal call (the centre is one of the sigma points).
+    pose, valid, cov = unscented_rows(beacons[idx].reshape(-1, 6), bearings[idx], bvar[idx], avar[idx])
     score = cov[:, 0, 0] + cov[:, 1, 1]
-    ok = tri.valid & np.isfinite(score) & np.all(np.isfinite(cov), axis=(1, 2))
+    ok = valid & np.isfinite(score) & np.all(np.isfinite(cov), axis=(1, 2))
     if not ok.any():
         return _invalid()
     best = int(np.flatnonzero(ok)[np.argmin(score[ok])])
-    best_pose = np.array([*tri.position[best], tri.heading[best]])
+    best_pose = pose[best].copy()
     triplet = tuple(int(i) for i in idx[best])
     if method == "best":
         return Estimate(best_pose, cov[best], True, triplet)
     if method == "fused":
-        est = _fuse(tri, cov, ok, best_pose, cov[best], triplet)
+        est = _fuse(pose, cov, ok, best_pose, cov[best], triplet)
     else:
         est = _least_squares(beacons, bearings, bvar, avar, best_pose, cov[best], triplet)
     if est.valid and not (np.all(np.isfinite(est.pose)) and np.all(np.isfinite(est.covariance))):
@@ -133,10 +141,10 @@ def _localize(beacons: np.ndarray, bearings: np.ndarray, bvar: np.ndarray, avar:
     return est
 
 
-def _fuse(tri, cov: np.ndarray, ok: np.ndarray, ref: np.ndarray, ref_cov: np.ndarray, triplet) -> Estimate:
+def _fuse(poses: np.ndarray, cov: np.ndarray, ok: np.ndarray, ref: np.ndarray, ref_cov: np.ndarray, triplet) -> Estimate:
     """Information-form fusion P = (sum_k C_k^-1)^-1, x = P sum_k C_k^-1 x_k of the triplet poses
     (K, 3) with covariances cov (K, 3, 3) that pass a 99 % gate against the best triplet ``ref``."""
-    poses = np.concatenate([tri.position[ok], tri.heading[ok, None]], axis=1)
+    poses = poses[ok]
     poses[:, 2] = ref[2] + wrap_angle(poses[:, 2] - ref[2])
     cov = cov[ok]
     # Triplets near their own circumcircle give far-off poses with understated covariance:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from agents.localization.checks import as_array
@@ -21,6 +23,14 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
         wrapped += _TWO_PI * (wrapped <= -np.pi)
         return wrapped
     return np.pi - np.mod(np.pi - angle, _TWO_PI)
+
+
+def wrap(angle: float) -> float:
+    """:func:`wrap_angle` of one float, in floats (the same arithmetic, bit for bit)."""
+    if abs(angle) <= 3.0 * math.pi:
+        wrapped = angle - _TWO_PI * (angle > math.pi)
+        return wrapped + _TWO_PI * (wrapped <= -math.pi)
+    return math.pi - (math.pi - angle) % _TWO_PI
 
 
 def bearings_to(pose: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -27,13 +27,14 @@ Pure numpy/scipy; no I/O.
 from __future__ import annotations
 
 import functools
+import math
 from typing import NamedTuple
 
 import numpy as np
 from scipy import stats
 
 from agents.localization.fusion import Estimate, localize
-from agents.localization.geometry import bearings_to, wrap_angle
+from agents.localization.geometry import bearings_to, wrap, wrap_angle
 
 #: False-alarm probability of the consistency test on a fault-free fix.
 ALPHA = 1e-3
@@ -107,25 +108,88 @@ def _statistic(estimate: Estimate, beacons: np.ndarray, bearings: np.ndarray, be
     """``min over the pose of sum z_i^2`` for the beacons ``keep``, by Gauss–Newton from the fix's
     pose with the analytic Jacobian of the bearings (d bearing / d(x, y, theta) =
     (dy / d^2, -dx / d^2, -1)); inf if it fails numerically. A step that does not lower the sum
-    is not taken."""
-    b, t, v = beacons[keep], bearings[keep], beacon_var[keep]
-    pose = np.asarray(estimate.pose, dtype=float).copy()
-    z = residuals(pose, b, t, v, bearing_var)
-    best = float(z @ z)
+    is not taken.
+
+    In plain floats: a handful of beacons, where each numpy call costs more than the arithmetic
+    (0.5 ms -> ~0.1 ms for 5 beacons here). The normal equations J^T J dq = -J^T z (3 x 3) are
+    solved by Cholesky; a Jacobian without full rank (geometry that fixes no pose) falls back to
+    numpy's least squares, the minimum-norm step.
+    """
+    points = [(float(beacons[i, 0]), float(beacons[i, 1]), float(bearings[i]), float(beacon_var[i])) for i in keep]
+    var = float(bearing_var)
+    x, y, theta = (float(c) for c in estimate.pose)
+    z = _normalized(points, var, x, y, theta)
+    best = sum(r * r for r in z)
     for _ in range(ITERATIONS):
-        d = b - pose[:2]
-        d2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
-        sigma = np.sqrt(bearing_var + v / d2)
-        # z = wrap(t - bearing(pose)) / sigma: dz/dq = -d bearing/dq / sigma
-        jacobian = -np.column_stack([d[:, 1] / d2, -d[:, 0] / d2, -np.ones(len(d2))]) / sigma[:, None]
-        try:
-            step = np.linalg.lstsq(jacobian, -z, rcond=None)[0]
-        except np.linalg.LinAlgError:
+        rows = []
+        for (bx, by, _, bv), r in zip(points, z):
+            dx, dy = bx - x, by - y
+            d2 = max(dx * dx + dy * dy, 1e-12)
+            sigma = math.sqrt(var + bv / d2)
+            # z = wrap(t - bearing(pose)) / sigma: dz/dq = -d bearing/dq / sigma
+            rows.append((-dy / d2 / sigma, dx / d2 / sigma, 1.0 / sigma, r))
+        step = _gauss_newton_step(rows)
+        if step is None:
             break
-        trial = pose + step
-        z_trial = residuals(trial, b, t, v, bearing_var)
-        value = float(z_trial @ z_trial)
+        tx, ty, tt = x + step[0], y + step[1], theta + step[2]
+        z_trial = _normalized(points, var, tx, ty, tt)
+        value = sum(r * r for r in z_trial)
         if not value < best:
             break
-        pose, z, best = trial, z_trial, value
-    return best if np.isfinite(best) else float("inf")
+        x, y, theta, z, best = tx, ty, tt, z_trial, value
+    return best if math.isfinite(best) else float("inf")
+
+
+def _normalized(points: list[tuple[float, float, float, float]], var: float, x: float, y: float,
+                theta: float) -> list[float]:
+    """:func:`residuals` in floats: ``points`` are (beacon x, beacon y, bearing, beacon variance)."""
+    out = []
+    for bx, by, t, bv in points:
+        dx, dy = bx - x, by - y
+        predicted = wrap(math.atan2(dy, dx) - theta)
+        out.append(wrap(t - predicted) / math.sqrt(var + bv / max(dx * dx + dy * dy, 1e-12)))
+    return out
+
+
+def _gauss_newton_step(rows: list[tuple[float, float, float, float]]) -> tuple[float, float, float] | None:
+    """The step q minimizing |J q + z|^2 for rows (J_i0, J_i1, J_i2, z_i); None if not finite."""
+    a00 = a01 = a02 = a11 = a12 = a22 = g0 = g1 = g2 = 0.0
+    for j0, j1, j2, r in rows:
+        a00 += j0 * j0
+        a01 += j0 * j1
+        a02 += j0 * j2
+        a11 += j1 * j1
+        a12 += j1 * j2
+        a22 += j2 * j2
+        g0 -= j0 * r
+        g1 -= j1 * r
+        g2 -= j2 * r
+    # Cholesky of the normal matrix, with a relative pivot floor: below it the rank is deficient.
+    floor = 1e-12 * max(a00, a11, a22)
+    l00 = a00
+    if l00 > floor and math.isfinite(l00):
+        l00 = math.sqrt(l00)
+        l10, l20 = a01 / l00, a02 / l00
+        l11 = a11 - l10 * l10
+        if l11 > floor:
+            l11 = math.sqrt(l11)
+            l21 = (a12 - l20 * l10) / l11
+            l22 = a22 - l20 * l20 - l21 * l21
+            if l22 > floor:
+                l22 = math.sqrt(l22)
+                y0 = g0 / l00
+                y1 = (g1 - l10 * y0) / l11
+                y2 = (g2 - l20 * y0 - l21 * y1) / l22
+                q2 = y2 / l22
+                q1 = (y1 - l21 * q2) / l11
+                q0 = (y0 - l10 * q1 - l20 * q2) / l00
+                return (q0, q1, q2) if math.isfinite(q0 + q1 + q2) else None
+    jacobian = np.array([row[:3] for row in rows])
+    z = np.array([row[3] for row in rows])
+    if not (np.isfinite(jacobian).all() and np.isfinite(z).all()):
+        return None
+    try:
+        q = np.linalg.lstsq(jacobian, -z, rcond=None)[0]
+    except np.linalg.LinAlgError:
+        return None
+    return float(q[0]), float(q[1]), float(q[2])

@@ -8,10 +8,12 @@ for straight steps and a close chord of circular arcs).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from agents.localization.checks import as_array
-from agents.localization.geometry import wrap_angle
+from agents.localization.geometry import wrap, wrap_angle
 
 
 def wheel_speeds_to_unicycle(w_right, w_left, wheel_radius: float, axle: float) -> tuple[np.ndarray, np.ndarray]:
@@ -54,6 +56,27 @@ def unicycle_jacobian(pose: np.ndarray, v: float, omega: float, dt: float) -> tu
     f = np.array([[1.0, 0.0, -v * dt * s], [0.0, 1.0, v * dt * c], [0.0, 0.0, 1.0]])
     g = np.array([[dt * c, -0.5 * v * dt * dt * s], [dt * s, 0.5 * v * dt * dt * c], [0.0, dt]])
     return f, g
+
+
+
+
+def _unicycle_step(x: float, y: float, theta: float, v: float, omega: float, dt: float) -> tuple[float, ...]:
+    """:func:`unicycle` and :func:`unicycle_jacobian` of one pose, in Python floats (Eq. 29).
+
+    Returns (x', y', theta', f02, f12, g00, g01, g10, g11): the new pose and the entries of
+    F = [[1, 0, f02], [0, 1, f12], [0, 0, 1]] and G = [[g00, g01], [g10, g11], [0, dt]] that are
+    not constant. For a (3,) pose the numpy functions cost tens of us in dispatch and
+    validation (``as_array``, ``wrap_angle``), this ~1 us; the operations are the same ones in the same order (and
+    ``math.cos``/``math.sin`` are the same libm as ``np.cos``/``np.sin`` on float64), so the
+    pose is bit for bit that of :func:`unicycle` (asserted in tests/agents/localization/test_motion.py).
+    The caller passes floats: numpy scalars would make each operation several times slower.
+    """
+    mid = theta + 0.5 * omega * dt
+    c, s = math.cos(mid), math.sin(mid)
+    vdt = v * dt
+    half = 0.5 * v * dt * dt
+    return (x + vdt * c, y + vdt * s, wrap(theta + omega * dt),
+            -vdt * s, vdt * c, dt * c, -half * s, dt * s, half * c)
 
 
 def dead_reckoning(pose0: np.ndarray, v: np.ndarray, omega: np.ndarray, dt: float) -> np.ndarray:

@@ -70,13 +70,7 @@ def total(beacons: np.ndarray, bearings: np.ndarray) -> Triangulation:
     beacons = as_array(beacons, "beacons", trailing=(3, 2))
     bearings = as_array(bearings, "bearings", trailing=(3,))
     lead = broadcast_leading("beacons", beacons.shape[:-2], "bearings", bearings.shape[:-1])
-    b = np.broadcast_to(beacons, lead + (3, 2)).reshape(-1, 6)
-    a = np.broadcast_to(bearings, lead + (3,)).reshape(-1, 3)
-    n = b.shape[0]
-    out = np.empty((n, 5))  # xR, yR, theta, reliability, valid
-    for start in range(0, n, _BLOCK):
-        stop = min(start + _BLOCK, n)
-        _total_block(b[start:stop], a[start:stop], out[start:stop])
+    out = total_rows(np.broadcast_to(beacons, lead + (3, 2)).reshape(-1, 6), np.broadcast_to(bearings, lead + (3,)).reshape(-1, 3))
     valid = out[:, 4] > 0.5
     return Triangulation(
         position=out[:, 0:2].reshape(lead + (2,)),
@@ -84,6 +78,17 @@ def total(beacons: np.ndarray, bearings: np.ndarray) -> Triangulation:
         reliability=out[:, 3].reshape(lead),
         valid=valid.reshape(lead),
     )
+
+
+def total_rows(b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """:func:`total` on rows, unchecked (the callers' inputs are checked already): b (n, 6) =
+    x1 y1 x2 y2 x3 y3, a (n, 3) -> (n, 5) = xR, yR, theta, reliability, valid (1.0 or 0.0)."""
+    n = b.shape[0]
+    out = np.empty((n, 5))
+    for start in range(0, n, _BLOCK):
+        stop = min(start + _BLOCK, n)
+        _total_block(b[start:stop], a[start:stop], out[start:stop])
+    return out
 
 
 def _total_block(b: np.ndarray, a: np.ndarray, out: np.ndarray) -> None:

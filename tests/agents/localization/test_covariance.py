@@ -101,3 +101,28 @@ def test_bad_variances_name_the_argument(beacon_var, bearing_var, name):
 def test_variance_map_bad_grid():
     with pytest.raises(ValueError, match="xs"):
         variance_map(BEACONS, np.zeros((2, 2)), np.zeros(3), 0.01, 0.001)
+
+
+def test_unscented_fast_path_is_the_general_one():
+    """Isotropic beacon variances take ``unscented_rows``; the same variances as (3, 2, 2)
+    matrices take the general sigma-point path: the covariances agree."""
+    from agents.localization import covariance
+
+    total_covariance_unscented, unscented_rows = covariance.total_covariance_unscented, covariance.unscented_rows
+
+    rng = np.random.default_rng(4)
+    beacons = rng.uniform(0.0, 1.0, (200, 3, 2))
+    bearings = rng.uniform(-np.pi, np.pi, (200, 3))
+    var = rng.uniform(0.0, 1e-2, (200, 3))
+    fast = total_covariance_unscented(beacons, bearings, var, 0.001)
+    general = total_covariance_unscented(beacons, bearings, var[..., None, None] * np.eye(2), 0.001)
+    assert np.array_equal(np.isnan(fast), np.isnan(general))
+    ok = np.isfinite(general)
+    assert ok.sum() > 100 * 9
+    np.testing.assert_allclose(fast[ok], general[ok], rtol=1e-9, atol=1e-15)
+    pose, valid, cov = unscented_rows(beacons.reshape(-1, 6), bearings, var, np.full((200, 3), 0.001))
+    tri = total(beacons, bearings)
+    assert np.array_equal(valid, tri.valid)
+    np.testing.assert_array_equal(pose[valid, :2], tri.position[valid])
+    np.testing.assert_array_equal(pose[valid, 2], tri.heading[valid])
+    np.testing.assert_array_equal(np.nan_to_num(cov, nan=-1.0), np.nan_to_num(fast, nan=-1.0))

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
 from agents.localization import (
@@ -14,6 +15,7 @@ from agents.localization import (
     total_covariance,
     unicycle,
     unicycle_jacobian,
+    wrap_angle,
 )
 
 
@@ -115,3 +117,153 @@ def test_bad_input():
         IntermittentEKF(np.zeros(3), np.eye(3), np.eye(3))
     with pytest.raises(ValueError, match="P0"):
         IntermittentEKF(np.zeros(3), np.eye(2), 0.01)
+
+
+# --- the float implementation against filterpy's ExtendedKalmanFilter --------------------------
+
+
+class _FilterpyReference(ExtendedKalmanFilter):
+    """The filter as it was built on filterpy (the reference): same gate, pending fix and resets,
+    with F, Q from the public numpy ``unicycle_jacobian`` and filterpy's own predict and update
+    (H = I, heading-wrapped residual)."""
+
+    def __init__(self, pose0, P0, q, gate=GATE_99, reset_after=3, reset_precision=4.0):
+        super().__init__(dim_x=3, dim_z=3)
+        self.x, self.P, self.q = np.array(pose0, float), np.array(P0, float), q
+        self.gate, self.reset_after, self.reset_precision = gate, reset_after, reset_precision
+        self.rejections = self.resets = 0
+        self._u = (0.0, 0.0, 0.0)
+        self.pending = None
+
+    def predict_x(self, u=0):
+        self.x = unicycle(self.x, *self._u)
+
+    def predict(self, v, omega, dt):
+        f, g = unicycle_jacobian(self.x, v, omega, dt)
+        self.F, self.Q, self._u = f, g @ self.q @ g.T, (v, omega, dt)
+        if self.pending is not None:
+            z, r = self.pending
+            fz, gz = unicycle_jacobian(z, v, omega, dt)
+            self.pending = (unicycle(z, v, omega, dt), fz @ r @ fz.T + gz @ self.q @ gz.T)
+        super().predict()
+
+    def update(self, z, R):
+        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(R))):
+            return False
+        if self.gate is not None and not _reference_d2(_reference_residual(z, self.x), self.P + R) <= self.gate:
+            if self.reset_precision is not None and not R[0, 0] + R[1, 1] <= self.reset_precision * (self.P[0, 0] + self.P[1, 1]):
+                return False
+            agrees = self.pending is not None and _reference_d2(_reference_residual(z, self.pending[0]), self.pending[1] + R) <= self.gate
+            self.rejections = self.rejections + 1 if agrees else 1
+            self.pending = (z.copy(), R.copy())
+            if self.reset_after is None or self.rejections < self.reset_after:
+                return False
+            self.x, self.P = z.copy(), R.copy()
+            self.x[2] = wrap_angle(self.x[2])
+            self.rejections, self.pending = 0, None
+            self.resets += 1
+            return True
+        self.rejections, self.pending = 0, None
+        try:
+            super().update(z, HJacobian=lambda x: np.eye(3), Hx=lambda x: x, R=R, residual=_reference_residual)
+        except np.linalg.LinAlgError:
+            return False
+        self.x[2] = wrap_angle(self.x[2])
+        return True
+
+
+def _reference_residual(a, b):
+    d = a - b
+    d[2] = wrap_angle(d[2])
+    return d
+
+
+def _reference_d2(y, S):
+    try:
+        d2 = float(y @ np.linalg.solve(S, y))
+    except np.linalg.LinAlgError:
+        return float("inf")
+    return d2 if np.isfinite(d2) and d2 >= 0.0 else float("inf")
+
+
+def _random_cov(rng, scale):
+    """A random SPD (3, 3) covariance with standard deviations around ``scale`` and correlations."""
+    a = rng.normal(size=(3, 3)) * scale * rng.uniform(0.3, 3.0, 3)
+    return a @ a.T + np.diag(rng.uniform(0.1, 1.0, 3) * scale ** 2)
+
+
+@pytest.mark.parametrize("seed, q, kwargs", [
+    (0, np.diag([0.01, 0.002]), {}),
+    (1, np.array([[0.01, 0.003], [0.003, 0.004]]), {"reset_after": 2, "reset_precision": None}),
+    (2, 0.01, {"gate": None}),
+    (3, np.diag([0.02, 0.0]), {"reset_after": None}),
+])
+def test_agrees_with_filterpy_step_by_step(seed, q, kwargs):
+    """A few hundred random predictions and observations (fused, gated out, vague, unusable, and
+    runs of agreeing outliers that reset the filter) give filterpy's state to 1e-10 and the same
+    decisions."""
+    rng = np.random.default_rng(seed)
+    pose0, p0 = np.array([0.5, -0.3, 3.0]), np.diag([1e-4, 2e-4, 5e-4])
+    fast = IntermittentEKF(pose0, p0, q, **kwargs)
+    ref = _FilterpyReference(pose0, p0, fast.odometry_var, **kwargs)
+    truth, slip = pose0.copy(), np.zeros(3)
+    outcomes = {"fused": 0, "rejected": 0, "reset": 0}
+    for k in range(400):
+        v, omega, dt = rng.uniform(-0.2, 1.0), rng.uniform(-3.0, 3.0), rng.choice([0.1, 0.05, 0.2])
+        truth = unicycle(truth, v, omega, dt)
+        fast.predict(v, omega, dt)
+        ref.predict(v, omega, dt)
+        if k % 60 == 30:  # wheel slip: the filter is confidently wrong for a while
+            slip = np.array([*rng.uniform(-0.4, 0.4, 2), 0.0])
+        elif k % 60 == 45:
+            slip = np.zeros(3)
+        if rng.random() < 0.6:
+            kind = rng.random()
+            scale = 0.05 if kind < 0.1 else 0.01  # some vague fixes
+            R = _random_cov(rng, scale)
+            z = truth + slip + rng.multivariate_normal(np.zeros(3), R)
+            if kind > 0.97:
+                z = z + np.array([*rng.uniform(-1.0, 1.0, 2), 0.0])  # a lone outlier
+            z[2] += 2 * np.pi * rng.integers(-1, 2)  # headings are compared modulo 2 pi
+            if kind < 0.02:
+                (z if kind < 0.01 else R)[0] = np.nan  # an unusable fix
+            resets = ref.resets
+            got, want = fast.update(z, R), ref.update(z.copy(), R.copy())
+            assert got == want, k
+            outcomes["reset" if ref.resets > resets else "fused" if want else "rejected"] += 1
+        assert fast.x.shape == (3,) and fast.x.dtype == np.float64 and fast.P.shape == (3, 3)
+        scale = np.abs(ref.P).max()
+        np.testing.assert_allclose(fast.x, ref.x, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(fast.P, ref.P, rtol=1e-10, atol=1e-10 * scale)
+        assert (fast.rejections, fast.resets) == (ref.rejections, ref.resets), k
+        if k % 7 == 0:
+            np.testing.assert_allclose(fast.F, ref.F, rtol=1e-12, atol=0)
+            np.testing.assert_allclose(fast.Q, ref.Q, rtol=1e-12, atol=1e-12 * np.abs(ref.Q).max())
+    assert outcomes["fused"] > 50
+    if kwargs.get("gate", GATE_99) is not None:
+        assert outcomes["rejected"] > 10
+        if kwargs.get("reset_after", 3) is not None:
+            assert outcomes["reset"] >= 1, outcomes
+
+
+def test_mahalanobis_matches_numpy_and_singular_is_inf():
+    rng = np.random.default_rng(3)
+    ekf = IntermittentEKF(np.array([0.0, 0.0, 3.1]), _random_cov(rng, 0.01), 0.01)
+    for _ in range(50):
+        z, R = rng.normal(0.0, 0.05, 3) + np.array([0.0, 0.0, -3.1]), _random_cov(rng, 0.01)
+        assert ekf.mahalanobis2(z, R) == pytest.approx(_reference_d2(_reference_residual(z, ekf.x), ekf.P + R), rel=1e-11)
+    singular = np.zeros((3, 3))
+    ekf = IntermittentEKF(np.zeros(3), singular, 0.01, gate=None)
+    assert ekf.mahalanobis2(np.ones(3), singular) == float("inf")
+    assert not ekf.update(np.ones(3), singular)  # singular P + R: not fused, state unchanged
+    np.testing.assert_array_equal(ekf.x, np.zeros(3))
+    assert ekf.mahalanobis2(np.ones(3), np.full((3, 3), np.nan)) == float("inf")
+
+
+def test_accepts_lists_and_other_dtypes_like_before():
+    ekf = IntermittentEKF([0.0, 0.0, 0.0], np.eye(3, dtype=int), 0.01)
+    ekf.predict(np.float64(0.5), np.int64(1), 0.1)
+    assert ekf.update([0.05, 0.0, 0.05], (np.eye(3) * 1e-2).tolist())
+    assert isinstance(ekf.x, np.ndarray) and ekf.x.shape == (3,) and ekf.x.dtype == np.float64
+    with pytest.raises(ValueError, match="z"):
+        ekf.update(np.zeros(2), np.eye(3))

@@ -73,3 +73,57 @@ def test_three_beacons_cannot_be_checked():
     pose, belief, bearings = trial(rng, 3, displaced=0.3)
     checked = checked_fix(belief, bearings, np.full(3, BEACON_VAR), BEARING_VAR)
     assert checked.chi2 is None and checked.excluded == () and checked.estimate.valid
+
+
+def _statistic_numpy(pose, beacons, bearings, beacon_var, bearing_var, iterations):
+    """The statistic by numpy's least squares on the stacked Jacobian (the reference of the
+    plain-float Gauss-Newton in ``integrity._statistic``)."""
+    pose = np.array(pose, dtype=float)
+    z = residuals(pose, beacons, bearings, beacon_var, bearing_var)
+    best = float(z @ z)
+    for _ in range(iterations):
+        d = beacons - pose[:2]
+        d2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+        sigma = np.sqrt(bearing_var + beacon_var / d2)
+        jacobian = -np.column_stack([d[:, 1] / d2, -d[:, 0] / d2, -np.ones(len(d2))]) / sigma[:, None]
+        trial = pose + np.linalg.lstsq(jacobian, -z, rcond=None)[0]
+        z_trial = residuals(trial, beacons, bearings, beacon_var, bearing_var)
+        if not float(z_trial @ z_trial) < best:
+            break
+        pose, z, best = trial, z_trial, float(z_trial @ z_trial)
+    return best
+
+
+def test_the_statistic_matches_numpys_least_squares():
+    from agents.localization import integrity
+
+    rng = np.random.default_rng(11)
+    compared = 0
+    for trial in range(300):
+        n = int(rng.integers(4, 9))
+        beacons = rng.uniform(0.0, 1.0, (n, 2))
+        truth = np.array([*rng.uniform(0.0, 1.0, 2), rng.uniform(-3.0, 3.0)])
+        bearings = bearings_to(truth, beacons) + rng.normal(0.0, 0.03, n)
+        if trial % 5 == 0:
+            bearings[0] += 0.4  # an inconsistent bearing: a large statistic, several steps
+        var = np.full(n, 1e-4)
+        fix = localize(beacons, bearings, var, 0.001)
+        if not fix.valid:
+            continue
+        fast = integrity._statistic(fix, beacons, bearings, var, 0.001, list(range(n)))
+        reference = _statistic_numpy(fix.pose, beacons, bearings, var, 0.001, integrity.ITERATIONS)
+        assert fast == pytest.approx(reference, rel=1e-9, abs=1e-12)
+        compared += 1
+    assert compared > 250
+
+
+def test_a_rank_deficient_step_falls_back_to_the_minimum_norm_step():
+    from agents.localization import integrity
+
+    # Every row of J equal (all beacons at one point): rank 1, no Cholesky; numpy's minimum-norm
+    # least-squares step, and a finite statistic no larger than at the start.
+    rows = [(0.5, -0.25, 1.0, 0.3)] * 4
+    step = integrity._gauss_newton_step(rows)
+    expected = np.linalg.lstsq(np.array([r[:3] for r in rows]), -np.array([r[3] for r in rows]), rcond=None)[0]
+    assert step == pytest.approx(tuple(expected), rel=1e-12)
+    assert integrity._gauss_newton_step([(float("nan"), 0.0, 1.0, 0.1)] * 3) is None

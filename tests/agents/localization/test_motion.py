@@ -43,3 +43,19 @@ def test_bad_input():
         wheel_speeds_to_unicycle(1.0, 1.0, 0.05, 0.0)
     with pytest.raises(ValueError, match="pose"):
         unicycle(np.zeros(2), 1.0, 0.0, 0.1)
+
+
+def test_float_step_is_bitwise_the_numpy_step():
+    """The EKF's float path (``_unicycle_step``) gives exactly ``unicycle``'s pose and
+    ``unicycle_jacobian``'s entries."""
+    from agents.localization.motion import _unicycle_step
+
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        pose = rng.uniform(-4.0, 4.0, 3) * np.array([1.0, 1.0, 3.0])  # headings beyond +-pi too
+        v, omega, dt = rng.uniform(-1.0, 1.0), rng.uniform(-4.0, 4.0), rng.choice([0.1, 0.05, 0.37])
+        nx, ny, nth, f02, f12, g00, g01, g10, g11 = _unicycle_step(*pose.tolist(), v, omega, dt)
+        f, g = unicycle_jacobian(pose, v, omega, dt)
+        np.testing.assert_array_equal([nx, ny, nth], unicycle(pose, v, omega, dt))
+        np.testing.assert_array_equal(f, [[1.0, 0.0, f02], [0.0, 1.0, f12], [0.0, 0.0, 1.0]])
+        np.testing.assert_array_equal(g, [[g00, g01], [g10, g11], [0.0, dt]])
