@@ -58,8 +58,6 @@ def unicycle_jacobian(pose: np.ndarray, v: float, omega: float, dt: float) -> tu
     return f, g
 
 
-
-
 def _unicycle_step(x: float, y: float, theta: float, v: float, omega: float, dt: float) -> tuple[float, ...]:
     """:func:`unicycle` and :func:`unicycle_jacobian` of one pose, in Python floats (Eq. 29).
 
