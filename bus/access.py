@@ -205,7 +205,8 @@ def acl(access: Access) -> dict[str, Any]:
         *_watches("launcher.watches", [alive]),
     ])
     grant("world", [access.role_user(WORLD)], [
-        _writes("world.says", [keys.key(run, keys.CLOCK), *(keys.wildcard(run, kind) for kind in (keys.SENSE, keys.TRUTH, keys.LINKS, keys.LEAVE, keys.JOIN)),
+        _writes("world.says", [keys.key(run, keys.CLOCK), keys.key(run, keys.TRUTHS),
+                               *(keys.wildcard(run, kind) for kind in (keys.SENSE, keys.LINKS, keys.LEAVE, keys.JOIN)),
                                keys.key(run, keys.HELLO, WORLD), keys.key(run, keys.STATS, WORLD),
                                *(keys.key(run, keys.CONTROL, verb) for verb in keys.CONTROL_VERBS[WORLD])]),
         *_reads("world.hears", [keys.wildcard(run, keys.DONE), keys.wildcard(run, keys.HELLO)]),

@@ -10,7 +10,10 @@ Everything a run publishes lives under ``swarm/<run>/``::
     swarm/<run>/channel/<agent>      channel decisions taken by receiver <agent>   control plane
     swarm/<run>/hello/<process>      a process announces itself (once, at start)   control plane
     swarm/<run>/state/<agent>        estimated state published by an agent         control plane
-    swarm/<run>/truth/<agent>        ground truth of an agent (world)              control plane
+    swarm/<run>/truth/<agent>        ground truth of one agent (world; recordings made  control plane
+                                     before truths were batched)
+    swarm/<run>/truths               ground truth of the agents at a tick, one message  control plane
+                                     per tick (world)
     swarm/<run>/links/<agent>        one agent's row of the link table (world)     control plane
     swarm/<run>/stats/<process>      a process's final publish counters           control plane
     swarm/<run>/control/<verb>       stop (recorder finishes), crashed, stalled  control plane
@@ -37,6 +40,7 @@ CHANNEL = "channel"
 HELLO = "hello"
 STATE = "state"
 TRUTH = "truth"
+TRUTHS = "truths"
 LINKS = "links"
 STATS = "stats"
 CONTROL = "control"

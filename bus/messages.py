@@ -114,13 +114,33 @@ class Links(msgspec.Struct, frozen=True):
 class Truth(msgspec.Struct, frozen=True):
     """``truth/<agent>``: ground-truth pose ``[x, y, theta]`` (m, m, rad) of one agent.
 
-    Published every tick for a moving body, once (at its first tick) for a static one.
+    The world publishes :class:`Truths` (one message a tick); recordings made before that hold
+    one of these per agent and tick (every tick for a moving body, at its first tick for a
+    static one), and the readers take both.
     """
 
     sim_ns: int
     tick: int
     id: str
     pose: tuple[float, float, float]
+
+
+class Truths(msgspec.Struct, frozen=True):
+    """``truths``: the ground-truth poses ``[x, y, theta]`` of a tick, agent id -> pose: every
+    moving body, and each static one at its first tick (or when a fault moved it).
+
+    One message a tick instead of one per agent (a message costs ~0.25 ms of CPU end to end on
+    2 cores: publisher, router, recorder). :meth:`each` gives them as :class:`Truth`, which is
+    what the readers take (and what recordings made before held on ``truth/<agent>``).
+    """
+
+    sim_ns: int
+    tick: int
+    poses: dict[str, tuple[float, float, float]]
+
+    def each(self) -> list[Truth]:
+        """One :class:`Truth` per agent, in the message's (id) order."""
+        return [Truth(sim_ns=self.sim_ns, tick=self.tick, id=agent, pose=pose) for agent, pose in self.poses.items()]
 
 
 class Spawn(msgspec.Struct, frozen=True):
@@ -244,7 +264,7 @@ def register_body(body: type[msgspec.Struct]) -> type[msgspec.Struct]:
         if (known.__module__, known.__qualname__) != (body.__module__, body.__qualname__):
             raise ValueError(f"radio body tag {tag!r} of {body.__qualname__} is taken by {known.__qualname__}")
     _BODIES[tag] = body
-    _body_decoder.cache_clear()
+    body_decoder.cache_clear()
     return body
 
 
@@ -254,7 +274,8 @@ def body_types() -> tuple[type[msgspec.Struct], ...]:
 
 
 @functools.cache
-def _body_decoder() -> msgspec.json.Decoder:
+def body_decoder() -> msgspec.json.Decoder:
+    """The decoder of every registered radio body (rebuilt when a body is registered)."""
     bodies = body_types()
     union: Any = bodies[0] if len(bodies) == 1 else functools.reduce(lambda a, b: a | b, bodies)
     return msgspec.json.Decoder(union)
@@ -262,7 +283,7 @@ def _body_decoder() -> msgspec.json.Decoder:
 
 def decode_body(raw: msgspec.Raw | bytes) -> msgspec.Struct:
     """The registered body in ``raw``; raises ``msgspec.DecodeError`` / ``ValidationError``."""
-    return _body_decoder().decode(raw)
+    return body_decoder().decode(raw)
 
 
 register_body(PositionRequest)
@@ -341,6 +362,7 @@ _BY_KIND: dict[str, type[msgspec.Struct]] = {
     keys.SENSE: Sense,
     keys.LINKS: Links,
     keys.TRUTH: Truth,
+    keys.TRUTHS: Truths,
     keys.DONE: Done,
     keys.STATE: State,
     keys.RADIO: Radio,

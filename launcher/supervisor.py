@@ -37,6 +37,8 @@ PRELOAD = [
     "agents.world.process",
     "agents.agent",
 ]
+#: Imported last by the forkserver: the children's shared work done once, the heap frozen.
+WARM = "launcher.warm"
 _PR_SET_PDEATHSIG = 1
 
 
@@ -52,7 +54,7 @@ def context() -> multiprocessing.context.BaseContext:
     with contextlib.suppress(ImportError):
         importlib.import_module("recordings.recorder")
         preload.append("recordings.recorder")
-    ctx.set_forkserver_preload(preload)
+    ctx.set_forkserver_preload([*preload, WARM])
     multiprocessing.forkserver.ensure_running()
     return ctx
 

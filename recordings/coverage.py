@@ -65,7 +65,7 @@ from recordings import reader
 #: The attachment that holds the run's scenario.
 SCENARIO = SCENARIO_ATTACHMENT
 #: The kinds whose messages the section reads.
-KINDS = (keys.TRUTH, keys.EVENT, keys.RADIO, keys.CHANNEL, keys.JOIN)
+KINDS = (keys.TRUTH, keys.TRUTHS, keys.EVENT, keys.RADIO, keys.CHANNEL, keys.JOIN)
 #: How many points ``F_timeline`` has (at most).
 TIMELINE_POINTS = 50
 #: ``maps_agree`` looks at the deliveries of this last fraction of the run's ticks.
@@ -237,7 +237,10 @@ class Accumulator:
         """Take one decoded message (:mod:`bus.messages`; ``Radio.body`` raw)."""
         if self.setup is None:
             return
-        if isinstance(message, messages.Truth):
+        if isinstance(message, messages.Truths):
+            for truth in message.each():
+                self.add(truth)
+        elif isinstance(message, messages.Truth):
             self._tick(message.tick)
             truths = self.truths.get(message.id)
             if truths is None:

@@ -41,7 +41,7 @@ from typing import Any
 
 from mcap.writer import CompressionType, Writer
 
-from bus.messages import ChannelReport, Control, Hello, Join, Leave, State, Tick, Truth
+from bus.messages import ChannelReport, Control, Hello, Join, Leave, State, Tick, Truth, Truths
 from recordings import reader
 from recordings.writer import MESSAGE_ENCODING, SCHEMA_ENCODING
 
@@ -349,6 +349,9 @@ def _visual(out: Visuals, world: _World, sim_ns: int, message: Any) -> None:
     elif isinstance(message, Hello):
         if message.kind in ("beacon", "robot"):
             world.kinds[message.id] = message.kind
+    elif isinstance(message, Truths):
+        for truth in message.each():
+            _visual(out, world, sim_ns, truth)
     elif isinstance(message, Truth):
         if not _finite(*message.pose):
             return

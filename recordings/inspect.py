@@ -28,7 +28,7 @@ NS_PER_S = 1e9
 
 #: The kinds whose messages :func:`summarize` decodes (everything else is only counted).
 _READ = {kind: messages.message_type(kind) for kind in
-         (keys.HELLO, keys.CLOCK, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH, keys.JOIN, keys.LEAVE,
+         (keys.HELLO, keys.CLOCK, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH, keys.TRUTHS, keys.JOIN, keys.LEAVE,
           keys.EVENT, keys.CONTROL)}
 #: Control verbs that tell a process ended before the run did (by a fault or on its own).
 ENDED_VERBS = ("killed", "crashed", "stalled", "exited")
@@ -121,6 +121,8 @@ def summarize(path: Path) -> dict[str, Any]:
                 known[message.id] = max(known.get(message.id, 0), message.known_beacons)
         elif isinstance(message, messages.Truth):
             truths[(message.id, message.sim_ns)] = message.pose
+        elif isinstance(message, messages.Truths):
+            truths.update(((agent, message.sim_ns), pose) for agent, pose in message.poses.items())
         elif isinstance(message, messages.Control) and message.verb in ("fault", *ENDED_VERBS):
             row = {"t": record.sim_ns / NS_PER_S, "process": message.process, "detail": message.detail}
             (faults if message.verb == "fault" else ended).append(row if message.verb == "fault" else {**row, "verb": message.verb})

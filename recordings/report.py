@@ -44,6 +44,9 @@ class _Collected:
         t = sim_ns / NS_PER_S
         if isinstance(message, messages.Hello) and message.kind == "robot":
             self.robots.add(message.id)
+        elif isinstance(message, messages.Truths):
+            for truth in message.each():
+                self.add(sim_ns, truth)
         elif isinstance(message, messages.Truth):
             self.truth[message.id].append((t, message.pose[0], message.pose[1]))
         elif isinstance(message, messages.State):

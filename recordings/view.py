@@ -102,7 +102,7 @@ def _timed(ns: np.ndarray, values: np.ndarray) -> np.ndarray:
 class _Pass:
     """What :meth:`RunView.open` keeps of each message, in file order."""
 
-    KINDS = (keys.TRUTH, keys.STATE, keys.CHANNEL, keys.DONE, keys.CLOCK, keys.CONTROL, keys.EVENT,
+    KINDS = (keys.TRUTH, keys.TRUTHS, keys.STATE, keys.CHANNEL, keys.DONE, keys.CLOCK, keys.CONTROL, keys.EVENT,
              keys.HELLO, keys.JOIN)
 
     def __init__(self) -> None:
@@ -118,6 +118,9 @@ class _Pass:
     def add(self, m: Any) -> None:
         if isinstance(m, messages.Truth):
             self.truth[m.id].append((m.sim_ns, m.pose))
+        elif isinstance(m, messages.Truths):
+            for agent, pose in m.poses.items():
+                self.truth[agent].append((m.sim_ns, pose))
         elif isinstance(m, messages.State):
             self.states[m.id].append((m.sim_ns, m.pose, m.covariance))
         elif isinstance(m, messages.ChannelReport):

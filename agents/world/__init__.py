@@ -24,7 +24,7 @@ from agents import scenario as scn
 from agents.world import bodies, sensors
 from agents.world.faults import WorldFaults
 from bus import channel, lockstep
-from bus.messages import Links, Sense, Truth
+from bus.messages import Links, Sense, Truths
 
 
 @dataclass
@@ -165,13 +165,14 @@ class World:
         """Positions (N, 2) of every agent, in :attr:`ids` order."""
         return self.poses[:, :2]
 
-    def truth(self, sim_ns: int, first: set[str] | frozenset[str] = frozenset()) -> list[Truth]:
-        """Ground truth of every moving agent, and of the static ones in ``first`` (their first tick)."""
-        return [
-            Truth(sim_ns=sim_ns, tick=self.tick, id=a, pose=tuple(float(c) for c in self.poses[i]))  # type: ignore[arg-type]
-            for i, a in enumerate(self.ids)
-            if self.agents[a].body != "static" or a in first
-        ]
+    def truth(self, sim_ns: int, first: set[str] | frozenset[str] = frozenset()) -> Truths:
+        """Ground truth of every moving agent, and of the static ones in ``first`` (their first
+        tick), in id order."""
+        poses = self.poses.tolist()
+        return Truths(sim_ns=sim_ns, tick=self.tick, poses={
+            a: tuple(poses[self.index[a]])  # type: ignore[misc]
+            for a in sorted(self.ids) if self.agents[a].body != "static" or a in first
+        })
 
     # ------------------------------------------------------------------ sensing
 

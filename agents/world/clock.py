@@ -291,8 +291,9 @@ class Clock:
             message = msgspec.structs.replace(message, row=message.agent in rows, final=final)
             self.t.publish(keys.SENSE, message.agent, message)
             self.announced.setdefault(message.agent, []).append((keys.SENSE, message))
-        for message in w.truth(sim_ns, self.joined | self.moved):
-            self.t.publish(keys.TRUTH, message.id, message)
+        truths = w.truth(sim_ns, self.joined | self.moved)
+        if truths.poses:
+            self.t.publish(keys.TRUTHS, None, truths)
         self.joined = set()
         self.moved = set()
         self.expected = sorted(expected)

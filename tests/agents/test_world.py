@@ -149,3 +149,15 @@ def test_agents_join_and_leave_between_ticks_and_the_links_follow():
     assert [b.beacon for b in world.sense(0, ["r1"])[0].bearings] == ["b2", "b3", "b4"]
     # a beacon with a bearing sensor does not see itself
     assert world.sense(0, ["r1"])[0].bearings[0].angle == pytest.approx(math.pi / 2)
+
+
+def test_truth_is_one_batch_of_the_moving_bodies_and_the_new_static_ones():
+    s = scenario()
+    world = World(s)
+    step(world, {"r1": wheels(0.5, 0.0, s.robots[0])})
+    batch = world.truth(7, first={"b2"})
+    assert (batch.sim_ns, batch.tick) == (7, 1)
+    assert list(batch.poses) == ["b2", "r1"]  # id order; b1, b3 are static and not new
+    assert batch.poses["r1"] == tuple(float(c) for c in world.poses[world.index["r1"]])
+    assert batch.poses["b2"] == (0.0, 0.5, 0.0)
+    assert list(world.truth(7).poses) == ["r1"]

@@ -84,7 +84,7 @@ def test_an_agent_publishes_only_on_its_own_keys(run):
     _, _, sessions, recorded = run
     k = lambda kind, name=None: keys.key(RUN, kind, name)  # noqa: E731
     forged = [k(keys.DONE, "r1"), k(keys.HELLO, "zz"), k(keys.STATS, "world"), k(keys.CONTROL, "stop"),
-              k(keys.CLOCK), k(keys.SENSE, "b1"), k(keys.TRUTH, "b1"), keys.radio(RUN, "r1"), keys.radio(RUN, "r1", "b1"),
+              k(keys.CLOCK), k(keys.SENSE, "b1"), k(keys.TRUTHS), keys.radio(RUN, "r1"), keys.radio(RUN, "r1", "b1"),
               k(keys.STATE, "r1"), k(keys.JOIN, "b9")]
     assert _said(recorded, sessions["b1"], forged, k(keys.DONE, "b1")) == []
     own = [k(keys.STATE, "b1"), k(keys.EVENT, "b1"), keys.radio(RUN, "b1"), keys.radio(RUN, "b1", "r1"), k(keys.HELLO, "b1")]
@@ -104,20 +104,20 @@ def test_an_agent_hears_only_what_the_protocol_sends_it(run):
     # More than it may: the router sends nothing for it (within the session, Zenoh still hands it
     # what arrives for the session's other subscriptions).
     everything = Heard(sessions["b1"], keys.wildcard(RUN))
-    truths = Heard(sessions["b1"], keys.wildcard(RUN, keys.TRUTH))
+    truths = Heard(sessions["b1"], keys.key(RUN, keys.TRUTHS))
     others = Heard(sessions["b1"], keys.key(RUN, keys.SENSE, "r1"))
     mine = Heard(sessions["b1"], keys.key(RUN, keys.SENSE, "b1"))
     radio = Heard(sessions["b1"], keys.wildcard(RUN, keys.RADIO))
     time.sleep(0.3)
     world = sessions["world"]
-    for key in (keys.key(RUN, keys.SENSE, "r1"), keys.key(RUN, keys.TRUTH, "r1"), keys.key(RUN, keys.LINKS, "r1")):
+    for key in (keys.key(RUN, keys.SENSE, "r1"), keys.key(RUN, keys.TRUTHS), keys.key(RUN, keys.LINKS, "r1")):
         world.put(key, b"{}")
     own = keys.key(RUN, keys.SENSE, "b1")
     world.put(own, b"{}")
     broadcast = keys.radio(RUN, "r1")
     sessions["r1"].put(broadcast, b"{}")
     assert mine.wait_for(own) and radio.wait_for(broadcast)
-    assert recorded.wait_for(keys.key(RUN, keys.TRUTH, "r1")) and recorded.wait_for(keys.key(RUN, keys.SENSE, "r1"))
+    assert recorded.wait_for(keys.key(RUN, keys.TRUTHS)) and recorded.wait_for(keys.key(RUN, keys.SENSE, "r1"))
     assert sorted(everything.keys) == sorted([own, broadcast]) and truths.keys == [] and others.keys == []
     assert mine.keys == [own] and radio.keys == [broadcast]
 
@@ -152,7 +152,7 @@ def test_the_observer_reads_everything_and_writes_nothing(run, tmp_path):
     try:
         heard = Heard(zs, keys.wildcard(RUN))
         time.sleep(0.3)
-        truth = keys.key(RUN, keys.TRUTH, "b1")
+        truth = keys.key(RUN, keys.TRUTHS)
         sessions["world"].put(truth, b"{}")
         assert heard.wait_for(truth)
         forged = [keys.key(RUN, keys.CONTROL, "stop"), keys.key(RUN, keys.DONE, "b1"), keys.key(RUN, keys.VIZ, "x")]
@@ -173,7 +173,7 @@ def test_an_agent_called_like_a_role_has_an_agents_rights_only(run):
     agent = sessions["observer"]
     forged = [keys.key(RUN, keys.DONE, "b1"), keys.key(RUN, keys.CONTROL, "stop")]
     assert _said(recorded, agent, forged, keys.key(RUN, keys.DONE, "observer")) == []
-    snoop = Heard(agent, keys.wildcard(RUN, keys.TRUTH))
+    snoop = Heard(agent, keys.key(RUN, keys.TRUTHS))
     time.sleep(0.3)
-    sessions["world"].put(keys.key(RUN, keys.TRUTH, "b1"), b"{}")
-    assert recorded.wait_for(keys.key(RUN, keys.TRUTH, "b1")) and snoop.keys == []
+    sessions["world"].put(keys.key(RUN, keys.TRUTHS), b"{}")
+    assert recorded.wait_for(keys.key(RUN, keys.TRUTHS)) and snoop.keys == []

@@ -20,6 +20,7 @@ def samples():
             sim_ns=100, tick=1, agent="r1", messages=[("b1", 0)], links={"b1": Link(in_range=True, loss=0.1)}
         ),
         keys.TRUTH: messages.Truth(sim_ns=100, tick=1, id="r1", pose=(0.1, 0.2, 0.3)),
+        keys.TRUTHS: messages.Truths(sim_ns=100, tick=1, poses={"b1": (1.0, 2.0, 0.0), "r1": (0.1, 0.2, 0.3)}),
         keys.DONE: messages.Done(
             sim_ns=100, tick=1, agent="r1", actuation=(1.0, 2.0), sent=[(3, "b1")], wake=6,
             spawn=[messages.Spawn(id="r1.1", kind="beacon", spec={"variance": 0.01}, here=True)],
@@ -112,3 +113,10 @@ def test_unknown_kind_is_refused_by_name():
     with pytest.raises(ValueError, match="alive"):
         messages.message_type(keys.ALIVE)
 
+
+
+def test_truths_are_each_agents_truth_in_order():
+    batch = messages.Truths(sim_ns=100, tick=1, poses={"b1": (1.0, 2.0, 0.0), "r1": (0.1, 0.2, 0.3)})
+    assert batch.each() == [messages.Truth(sim_ns=100, tick=1, id="b1", pose=(1.0, 2.0, 0.0)),
+                            messages.Truth(sim_ns=100, tick=1, id="r1", pose=(0.1, 0.2, 0.3))]
+    assert messages.Truths(sim_ns=0, tick=0, poses={}).each() == []

@@ -58,7 +58,7 @@ def test_robot_processes_reproduce_the_library_and_the_inproc_digest(swarm, tmp_
     s = scn.load(scenario)
     library = cov.library_run(s)
     worst = 0.0
-    truths = [d.message for d in reader.messages(multi) if d.key.split("/")[2] == "truth"]
+    truths = [t for d in reader.messages(multi) if d.key.split("/")[2] == "truths" for t in d.message.each()]
     for t in truths:
         i = cov.setup(s).robots.index(t.id)
         worst = max(worst, float(np.linalg.norm(np.asarray(t.pose[:2]) - library.positions[t.tick, i])))

@@ -89,7 +89,7 @@ def test_rogue_clients_neither_read_stop_steer_nor_stall_a_run(swarm, small_scen
             deadline = time.monotonic() + 30
             while not any(k.endswith("/clock") for k in seen) and time.monotonic() < deadline:
                 time.sleep(0.05)
-            assert any(k.endswith("/truth/r1") for k in seen), "the observer reads ground truth"
+            assert any(k.endswith("/truths") for k in seen), "the observer reads ground truth"
             for tick in range(2, 12):
                 for key, payload in _forgeries(run, tick):
                     observer.put(key, payload)

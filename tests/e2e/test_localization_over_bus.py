@@ -54,8 +54,9 @@ def test_bus_localization_matches_the_library_ekf(small_run, small_scenario):
             senses[m.agent][m.tick] = m
         elif kind == "state" and m.kind == "robot":
             states[m.id][m.tick] = m
-        elif kind == "truth":
-            truth[m.id][m.tick] = np.array(m.pose)
+        elif kind == "truths":
+            for t in m.each():
+                truth[t.id][t.tick] = np.array(t.pose)
         elif kind == "radio":
             radio[(m.src, m.seq)] = m
         elif kind == "channel":

@@ -68,8 +68,9 @@ def test_every_transmission_is_decided_once_by_each_addressee(recording):
 def test_no_message_is_delivered_beyond_radio_range(recording):
     s, by_kind, _ = recording
     positions = {(b.id, t): b.position for b in s.beacons for t in range(scn.n_ticks(s) + 1)}
-    for _, truth in by_kind["truth"]:
-        positions[(truth.id, truth.tick)] = truth.pose[:2]
+    for _, truths in by_kind["truths"]:
+        for truth in truths.each():
+            positions[(truth.id, truth.tick)] = truth.pose[:2]
     checked = 0
     for _, report in by_kind["channel"]:
         for src, seq, *_ in report.delivered:

@@ -119,7 +119,7 @@ def test_spawned_beacon_joins_at_the_next_tick_where_the_robot_really_is(tmp_pat
     (join,) = [m for k, _, m in records if k.startswith("join/")]
     drop_tick = round(2.0 / s.dt)
     assert (join.id, join.parent, join.tick, join.kind) == ("r1.1", "r1", drop_tick + 1, "beacon")
-    truth = {m.tick: m.pose for k, _, m in records if k == "truth/r1"}
+    truth = {m.tick: m.poses["r1"] for k, _, m in records if k == "truths" and "r1" in m.poses}
     assert join.pose[:2] == truth[drop_tick + 1][:2]  # dropped where r1 really is, not where it thinks
     replies = [(ns, m) for k, ns, m in records if k.startswith("radio/r1.1/")]
     assert replies and min(ns for ns, _ in replies) > 2.0e9

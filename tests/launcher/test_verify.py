@@ -55,9 +55,9 @@ def test_a_fresh_recording_verifies_identical(recording, capsys):
 
 
 def test_one_edited_byte_in_one_message_is_found_at_that_message(recording, tmp_path, capsys):
-    truths = [(i, r) for i, r in enumerate(reader.records(recording)) if "/truth/r1" in r.key]
+    truths = [(i, r) for i, r in enumerate(reader.records(recording)) if r.key.endswith("/truths") and b'"r1"' in r.data]
     index, target = truths[len(truths) // 2]
-    pose = json.loads(target.data)["pose"]
+    pose = json.loads(target.data)["poses"]["r1"]
     old, new = json.dumps(pose[0]).encode(), json.dumps(pose[0] + 0.5).encode()
     edited = tmp_path / "edited.mcap"
     rewrite(recording, edited, lambda i, key, data: data.replace(old, new, 1) if i == index else data)
@@ -66,9 +66,9 @@ def test_one_edited_byte_in_one_message_is_found_at_that_message(recording, tmp_
     result = verify(edited)
     d = result["first_difference"]
     assert not result["identical"]
-    assert d["key"] == "truth/r1" and d["sim_ns"] == target.sim_ns and d["field"] == "pose[0]"
+    assert d["key"] == "truths" and d["sim_ns"] == target.sim_ns and d["field"] == "poses.r1[0]"
     assert d["tick"] == round(target.sim_ns / 1e8)
-    assert f"truth/r1 at tick {d['tick']}: pose[0]" in out
+    assert f"truths at tick {d['tick']}: poses.r1[0]" in out
 
 
 def test_another_seed_is_reported_with_its_first_differing_message(recording):

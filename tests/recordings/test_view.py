@@ -33,6 +33,11 @@ def raw(path: Path) -> dict[str, list[tuple[int, dict]]]:
     return out
 
 
+def truth_of(topics: dict[str, list[tuple[int, dict]]], agent: str) -> list[tuple[int, dict]]:
+    """``agent``'s rows of the world's batched ``truths``, as ``(log_time, {"pose": ...})``."""
+    return [(t, {"pose": p["poses"][agent]}) for t, p in topics[keys.TRUTHS] if agent in p["poses"]]
+
+
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     path = tmp_path_factory.mktemp("view") / "demo.mcap"
@@ -52,7 +57,7 @@ def test_agents_and_scenario_are_the_runs(demo):
 def test_poses_are_every_recorded_truth_and_state_in_time_order(demo):
     _s, _path, view, topics = demo
     for agent in view.agents:
-        truth = sorted(topics[f"{keys.TRUTH}/{agent}"], key=lambda r: r[0])
+        truth = sorted(truth_of(topics, agent), key=lambda r: r[0])
         got = view.truth(agent)
         assert got.shape == (len(truth), 4)
         assert np.array_equal(got[:, 0], [t / 1e9 for t, _ in truth])
@@ -70,7 +75,7 @@ def test_poses_are_every_recorded_truth_and_state_in_time_order(demo):
 def test_error_is_the_distance_to_truth_at_the_same_sim_time(demo):
     _s, _path, view, topics = demo
     for robot in view.robots:
-        truth = {t: p["pose"] for t, p in topics[f"{keys.TRUTH}/{robot}"]}
+        truth = {t: p["pose"] for t, p in truth_of(topics, robot)}
         states = sorted(topics[f"{keys.STATE}/{robot}"], key=lambda r: r[0])
         error = view.error(robot)
         assert error.shape == (len(states), 2)

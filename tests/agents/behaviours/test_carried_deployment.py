@@ -35,7 +35,7 @@ def _kind(m) -> str:
 
 
 def test_every_beacon_comes_from_one_confirmed_drop_at_the_robots_true_pose(messages):
-    truth = {(m.message.id, m.message.tick): m.message.pose for m in messages if _kind(m) == "truth"}
+    truth = {(t.id, t.tick): t.pose for m in messages if _kind(m) == "truths" for t in m.message.each()}
     joins = {m.message.id: m.message for m in messages if _kind(m) == "join"}
     drops = [m.message for m in messages if _kind(m) == "event" and m.message.kind == "dropped_beacon"]
     assert len(drops) >= 10

@@ -59,12 +59,12 @@ def run(s: scn.Scenario, tmp_path: Path, name: str = "run") -> Path:
 
 def truths(path: Path) -> dict[tuple[str, int], tuple[float, float]]:
     """True (x, y) of every agent at every tick it has a truth."""
-    decode = decoder(messages.Truth).decode
+    decode = decoder(messages.Truths).decode
     out = {}
     for record in reader.records(path):
-        if keys.split(record.key)[1] == keys.TRUTH:
-            t = decode(record.data)
-            out[(t.id, t.tick)] = t.pose[:2]
+        if keys.split(record.key)[1] == keys.TRUTHS:
+            for t in decode(record.data).each():
+                out[(t.id, t.tick)] = t.pose[:2]
     return out
 
 

@@ -2,7 +2,7 @@
 
 The runs: three ``position_server`` landmarks, a ``job_poster`` beacon (tests/plugins) that
 auctions one job at JOB, and two deployers, r1 farther from the job than r2. What is checked
-comes from the recording only: the events, the radio, ``join/`` and ``truth/``.
+comes from the recording only: the events, the radio, ``join/`` and ``truths``.
 """
 
 from __future__ import annotations
@@ -99,7 +99,7 @@ def check_one_placement(records, winner: str) -> dict[str, float]:
     (drop,) = events(records, "dropped_beacon")
     assert (join.parent, join.kind, join.id) == (winner, "beacon", f"{winner}.1")
     assert drop.agent == winner and drop.data["beacon"] == join.id and join.tick == drop.tick + 1
-    truth = {(m.id, m.tick): m.pose for k, m in records if k.startswith("truth/")}
+    truth = {(t.id, t.tick): t.pose for k, m in records if k == "truths" for t in m.each()}
     # The beacon stands at the robot's TRUE pose (it stopped at the drop), and says so in its truth.
     assert join.pose[:2] == truth[(winner, join.tick)][:2] == truth[(winner, drop.tick)][:2]
     assert truth[(join.id, join.tick)][:2] == join.pose[:2]
