@@ -1,6 +1,7 @@
 """The forkserver's last preload: do once what every child would do again, then freeze the heap.
 
-Imported by the forkserver only (:data:`launcher.supervisor.PRELOAD`), after the heavy modules.
+Imported by the forkserver only (:data:`launcher.supervisor.WARM`), after the heavy modules of
+:data:`launcher.supervisor.PRELOAD`.
 Measured in an agent process without it (cProfile of a beacon's whole life, 100-agent bench):
 behaviour discovery (``importlib.metadata.entry_points``, a scan of every installed
 distribution) took 30 ms of its 73 ms of CPU, the radio-body decoder 13 ms more, and every
