@@ -4,12 +4,14 @@ Everything a run publishes lives under ``swarm/<run>/``::
 
     swarm/<run>/clock                tick announcements (world -> all)            control plane
     swarm/<run>/sense/<agent>        sensor readings for one agent (world -> agent) control plane
-    swarm/<run>/done/<agent>         agent finished a tick, with its commands       control plane
+    swarm/<run>/done/<agent>         agent finished a tick, with its commands and    control plane
+                                     its estimate of itself
     swarm/<run>/radio/<agent>        radio broadcasts sent by <agent>              radio plane
     swarm/<run>/radio/<agent>/<dst>  radio transmissions from <agent> to <dst>     radio plane
     swarm/<run>/channel/<agent>      channel decisions taken by receiver <agent>   control plane
     swarm/<run>/hello/<process>      a process announces itself (once, at start)   control plane
-    swarm/<run>/state/<agent>        estimated state published by an agent         control plane
+    swarm/<run>/state/<agent>        estimated state of an agent (recordings made    control plane
+                                     before it rode in its done)
     swarm/<run>/truth/<agent>        ground truth of one agent (world; recordings made  control plane
                                      before truths were batched)
     swarm/<run>/truths               ground truth of the agents at a tick, one message  control plane

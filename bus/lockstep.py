@@ -149,8 +149,8 @@ class StepResult(msgspec.Struct):
     ``actuation``: interpreted by the agent's body model (:mod:`agents.world.bodies`) until the
     next tick — wheel speeds ``(w_right, w_left)`` for a unicycle, ``(vx, vy)`` for a holonomic
     point, ignored by a static body; None stands still. ``transmit``: radio messages
-    ``(dst, body)``, ``dst`` ``"*"`` (broadcast) or an agent id. ``state``: published on
-    ``state/<me>``. ``wake``: a later tick at which to be woken even if nothing arrives (a
+    ``(dst, body)``, ``dst`` ``"*"`` (broadcast) or an agent id. ``state``: sent in this
+    tick's ``Done``. ``wake``: a later tick at which to be woken even if nothing arrives (a
     timer; ignored unless > the current tick). ``spawn``: agents to start (they join at the
     next tick). ``leave``: this agent is finished and leaves after this tick. ``events``:
     ``(kind, data)`` pairs published on ``event/<me>`` (:class:`bus.messages.Event`), the
@@ -348,8 +348,6 @@ class AgentCore:
             self.seq += 1
             t.publish_key(keys.radio(t.run, me, dst), Radio(sim_ns=sim_ns, src=me, seq=self.seq, tick=tick, dst=dst, body=body))
             sent.append((self.seq, dst))
-        if result.state is not None:
-            t.publish(keys.STATE, me, result.state)
         for kind, data in result.events:
             t.publish(keys.EVENT, me, Event(sim_ns=sim_ns, tick=tick, agent=me, kind=kind, data=data))
         spawn = []
@@ -364,7 +362,7 @@ class AgentCore:
             time.sleep(self.slow[tick])  # a ``slow`` fault: late by the wall clock, nothing else
         t.publish(keys.DONE, me, Done(sim_ns=sim_ns, tick=tick, agent=me, actuation=actuation, sent=sent,
                                       wake=wake, spawn=spawn, leave=bool(result.leave) and not final,
-                                      idle=bool(result.idle)))
+                                      idle=bool(result.idle), state=result.state))
         self.last_ns = sim_ns
         self.tick = tick + 1
         if final or result.leave:

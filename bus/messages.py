@@ -163,7 +163,12 @@ class Done(msgspec.Struct, frozen=True):
     holonomic point; ``None``: stand still); ``sent`` lists this tick's transmissions as
     ``[seq, dst]``; ``wake`` is the next tick at which it wants to be woken — its own timer or a
     delayed message falling due (``None``: neither); ``spawn`` the agents it starts, joining at
-    the next tick; ``leave`` that it is finished (it leaves after this tick).
+    the next tick; ``leave`` that it is finished (it leaves after this tick); ``state`` its
+    estimate of itself at this tick (:class:`State`), if its behaviour gave one.
+
+    The state rides here rather than on ``state/<agent>`` (recordings made before hold it there;
+    the readers take both, :func:`carried_state`): one message out per agent and tick, where a
+    message costs ~0.25 ms of CPU end to end on 2 cores.
     """
 
     sim_ns: int
@@ -175,6 +180,7 @@ class Done(msgspec.Struct, frozen=True):
     spawn: list[Spawn] = []
     leave: bool = False
     idle: bool = False
+    state: State | None = None
 
 
 class Join(msgspec.Struct, frozen=True):
@@ -218,6 +224,15 @@ class State(msgspec.Struct, frozen=True):
     covariance: list[list[float]]
     updated: bool = False
     known_beacons: int = 0
+
+
+def carried_state(message: Any) -> State | None:
+    """The agent's estimate ``message`` carries: a :class:`State` itself, or a :class:`Done`'s."""
+    if isinstance(message, State):
+        return message
+    if isinstance(message, Done):
+        return message.state
+    return None
 
 
 class Event(msgspec.Struct, frozen=True):

@@ -41,7 +41,7 @@ from typing import Any
 
 from mcap.writer import CompressionType, Writer
 
-from bus.messages import ChannelReport, Control, Hello, Join, Leave, State, Tick, Truth, Truths
+from bus.messages import ChannelReport, Control, Done, Hello, Join, Leave, State, Tick, Truth, Truths
 from recordings import reader
 from recordings.writer import MESSAGE_ENCODING, SCHEMA_ENCODING
 
@@ -363,6 +363,9 @@ def _visual(out: Visuals, world: _World, sim_ns: int, message: Any) -> None:
             out.add(TF, "foxglove.FrameTransform", sim_ns, {
                 "timestamp": stamp(sim_ns), "parent_frame_id": WORLD, "child_frame_id": message.id,
                 "translation": _point(x, y), "rotation": _quaternion(theta)})
+    elif isinstance(message, Done):
+        if message.state is not None:
+            _visual(out, world, sim_ns, message.state)
     elif isinstance(message, State):
         world.kinds.setdefault(message.id, message.kind)
         world.state[message.id] = message

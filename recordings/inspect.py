@@ -28,7 +28,7 @@ NS_PER_S = 1e9
 
 #: The kinds whose messages :func:`summarize` decodes (everything else is only counted).
 _READ = {kind: messages.message_type(kind) for kind in
-         (keys.HELLO, keys.CLOCK, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH, keys.TRUTHS, keys.JOIN, keys.LEAVE,
+         (keys.HELLO, keys.CLOCK, keys.DONE, keys.RADIO, keys.CHANNEL, keys.STATS, keys.STATE, keys.TRUTH, keys.TRUTHS, keys.JOIN, keys.LEAVE,
           keys.EVENT, keys.CONTROL)}
 #: Control verbs that tell a process ended before the run did (by a fault or on its own).
 ENDED_VERBS = ("killed", "crashed", "stalled", "exited")
@@ -114,11 +114,11 @@ def summarize(path: Path) -> dict[str, Any]:
             dropped.update(reason for _src, _seq, reason in message.dropped)
         elif isinstance(message, messages.Stats):
             published.update(message.published)
-        elif isinstance(message, messages.State):
-            if message.kind == "robot":
-                states[(message.id, message.sim_ns)] = message.pose
-                updates[message.id] += bool(message.updated)
-                known[message.id] = max(known.get(message.id, 0), message.known_beacons)
+        elif (state := messages.carried_state(message)) is not None:
+            if state.kind == "robot":
+                states[(state.id, state.sim_ns)] = state.pose
+                updates[state.id] += bool(state.updated)
+                known[state.id] = max(known.get(state.id, 0), state.known_beacons)
         elif isinstance(message, messages.Truth):
             truths[(message.id, message.sim_ns)] = message.pose
         elif isinstance(message, messages.Truths):

@@ -49,6 +49,9 @@ class _Collected:
                 self.add(sim_ns, truth)
         elif isinstance(message, messages.Truth):
             self.truth[message.id].append((t, message.pose[0], message.pose[1]))
+        elif isinstance(message, messages.Done):
+            if message.state is not None:
+                self.add(sim_ns, message.state)
         elif isinstance(message, messages.State):
             if message.kind == "robot" and len(message.pose) >= 2:
                 cov = message.covariance

@@ -129,6 +129,8 @@ class _Pass:
             self.decisions += [Decision(m.tick, src, m.receiver, seq, reason) for src, seq, reason in m.dropped]
         elif isinstance(m, messages.Done):
             self.done[m.tick].add(m.agent)
+            if m.state is not None:
+                self.add(m.state)
         elif isinstance(m, messages.Tick):
             self.final_tick = max(self.final_tick, m.tick)
         elif isinstance(m, messages.Control):

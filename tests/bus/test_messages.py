@@ -24,6 +24,8 @@ def samples():
         keys.DONE: messages.Done(
             sim_ns=100, tick=1, agent="r1", actuation=(1.0, 2.0), sent=[(3, "b1")], wake=6,
             spawn=[messages.Spawn(id="r1.1", kind="beacon", spec={"variance": 0.01}, here=True)],
+            state=messages.State(sim_ns=100, tick=1, id="r1", kind="robot", pose=[0.1, 0.2, 0.3],
+                                 covariance=[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]], updated=True),
         ),
         keys.STATE: messages.State(
             sim_ns=100, tick=1, id="r1", kind="robot", pose=[0.1, 0.2, 0.3], covariance=[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
@@ -120,3 +122,11 @@ def test_truths_are_each_agents_truth_in_order():
     assert batch.each() == [messages.Truth(sim_ns=100, tick=1, id="b1", pose=(1.0, 2.0, 0.0)),
                             messages.Truth(sim_ns=100, tick=1, id="r1", pose=(0.1, 0.2, 0.3))]
     assert messages.Truths(sim_ns=0, tick=0, poses={}).each() == []
+
+
+def test_the_state_is_carried_by_itself_or_in_a_done():
+    state = messages.State(sim_ns=100, tick=1, id="b1", kind="beacon", pose=[1.0, 2.0], covariance=[[1.0, 0.0], [0.0, 1.0]])
+    assert messages.carried_state(state) is state
+    assert messages.carried_state(messages.Done(sim_ns=100, tick=1, agent="b1", state=state)) is state
+    assert messages.carried_state(messages.Done(sim_ns=100, tick=1, agent="b1")) is None
+    assert messages.carried_state(messages.Truths(sim_ns=100, tick=1, poses={})) is None

@@ -21,8 +21,8 @@ def test_demo_runs_records_and_summarizes(swarm, tmp_path):
         kind = key.split("/")[2]
         if kind == "hello":
             hello.add(message.id)
-        elif kind == "state":
-            states.setdefault(message.id, []).append(message.tick)
+        elif kind == "done" and message.state is not None:
+            states.setdefault(message.state.id, []).append(message.state.tick)
         elif kind == "clock":
             ticks.add(message.tick)
             assert sim_ns == scn.tick_time_ns(demo, message.tick)

@@ -52,8 +52,8 @@ def test_bus_localization_matches_the_library_ekf(small_run, small_scenario):
         kind = key.split("/")[2]
         if kind == "sense":
             senses[m.agent][m.tick] = m
-        elif kind == "state" and m.kind == "robot":
-            states[m.id][m.tick] = m
+        elif kind == "done" and m.state is not None and m.state.kind == "robot":
+            states[m.agent][m.tick] = m.state
         elif kind == "truths":
             for t in m.each():
                 truth[t.id][t.tick] = np.array(t.pose)

@@ -123,5 +123,5 @@ def test_spawned_beacon_joins_at_the_next_tick_where_the_robot_really_is(tmp_pat
     assert join.pose[:2] == truth[drop_tick + 1][:2]  # dropped where r1 really is, not where it thinks
     replies = [(ns, m) for k, ns, m in records if k.startswith("radio/r1.1/")]
     assert replies and min(ns for ns, _ in replies) > 2.0e9
-    known = [m.known_beacons for k, _, m in records if k == "state/r2"]
+    known = [m.state.known_beacons for k, _, m in records if k == "done/r2" and m.state is not None]
     assert max(known) == 4  # r2 learned the new beacon's position over the radio

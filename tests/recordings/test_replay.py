@@ -162,7 +162,7 @@ def test_max_replay_delivers_every_message_once_in_log_time_order(recording, mes
 
 
 SELECTIONS = {
-    "topics": (["--topics", "truths", "state/r1"], lambda k, t: re.fullmatch("truths|state/r1", below(k))),
+    "topics": (["--topics", "truths", "done/r1"], lambda k, t: re.fullmatch("truths|done/r1", below(k))),
     "exclude": (["--exclude", "clock", "sense/.*"], lambda k, t: not re.fullmatch("clock|sense/.*", below(k))),
     "offset": (["--start-offset", "0.5"], lambda k, t: t >= NS // 2),
     "duration": (["--start-offset", "0.45", "--duration", "1.0"], lambda k, t: 0.45 * NS <= t < 1.45 * NS),

@@ -33,6 +33,11 @@ def raw(path: Path) -> dict[str, list[tuple[int, dict]]]:
     return out
 
 
+def states_of(topics: dict[str, list[tuple[int, dict]]], agent: str) -> list[tuple[int, dict]]:
+    """``agent``'s estimates, carried in its ``done`` messages, as ``(log_time, state)``."""
+    return [(t, p["state"]) for t, p in topics[f"{keys.DONE}/{agent}"] if p.get("state") is not None]
+
+
 def truth_of(topics: dict[str, list[tuple[int, dict]]], agent: str) -> list[tuple[int, dict]]:
     """``agent``'s rows of the world's batched ``truths``, as ``(log_time, {"pose": ...})``."""
     return [(t, {"pose": p["poses"][agent]}) for t, p in topics[keys.TRUTHS] if agent in p["poses"]]
@@ -62,7 +67,7 @@ def test_poses_are_every_recorded_truth_and_state_in_time_order(demo):
         assert got.shape == (len(truth), 4)
         assert np.array_equal(got[:, 0], [t / 1e9 for t, _ in truth])
         assert np.array_equal(got[:, 1:], [p["pose"] for _, p in truth])
-        states = sorted(topics[f"{keys.STATE}/{agent}"], key=lambda r: r[0])
+        states = sorted(states_of(topics, agent), key=lambda r: r[0])
         width = 4 if view.agents[agent] == "robot" else 3
         assert view.states(agent).shape == (len(states), width)
         assert np.array_equal(view.states(agent)[:, 1:], [p["pose"] for _, p in states])
@@ -76,7 +81,7 @@ def test_error_is_the_distance_to_truth_at_the_same_sim_time(demo):
     _s, _path, view, topics = demo
     for robot in view.robots:
         truth = {t: p["pose"] for t, p in truth_of(topics, robot)}
-        states = sorted(topics[f"{keys.STATE}/{robot}"], key=lambda r: r[0])
+        states = sorted(states_of(topics, robot), key=lambda r: r[0])
         error = view.error(robot)
         assert error.shape == (len(states), 2)
         for i in (0, 7, len(states) - 1):

@@ -50,8 +50,8 @@ def test_localization_continues_after_30_percent_of_the_beacons_are_killed(swarm
 
     fused = {r: 0 for r in view.robots}
     for d in reader.messages(view.path):
-        m = d.message
-        if d.key.split("/")[2] == "state" and m.kind == "robot" and m.updated and m.sim_ns >= 4e9:
+        m = d.message.state if d.key.split("/")[2] == "done" else None
+        if m is not None and m.kind == "robot" and m.updated and m.sim_ns >= 4e9:
             fused[m.id] += 1
     assert all(n >= 5 for n in fused.values()), fused
 
