@@ -7,13 +7,13 @@ Every message carries ``sim_ns``, the simulated time in nanoseconds (the recorde
 The lockstep protocol these messages carry (see :mod:`bus.lockstep` and :mod:`agents.world.clock`):
 
 - world, tick k: ``join/<agent>`` for agents joining at k (the tick is announced only once they
-  said ``hello``), ``links/<agent>``, ``sense/<agent>``, ``truth/<agent>``, then ``Tick(k)`` on
+  said ``hello``), ``links/<agent>``, ``sense/<agent>``, ``truths``, then ``Tick(k)`` on
   ``clock`` naming the agents expected to handle the tick;
 - expected agent, tick k: waits for its wake-up (its sense reading if it has sensors, else its
   ``links`` row) and, if a row comes, for every radio message the row names; decides each one
-  with the channel model (``channel/<agent>``), steps its behaviour, publishes ``state/<agent>``
-  and replies ``Done(k)`` with its actuation, what it sent, when it wants to be woken, the
-  agents it spawns and whether it leaves; an agent not expected skips the tick;
+  with the channel model (``channel/<agent>``), steps its behaviour and replies ``Done(k)``
+  with its actuation, what it sent, when it wants to be woken, the agents it spawns, whether it
+  leaves and its estimate of itself; an agent not expected skips the tick;
 - a leaving agent gets ``leave/<agent>`` and exits; the last tick has ``final = True``: after
   every final ``Done`` the world publishes ``control/end``, agents publish ``stats/<agent>``
   and exit; the launcher publishes its stats and ``control/stop``.
@@ -209,7 +209,7 @@ class Leave(msgspec.Struct, frozen=True):
 
 
 class State(msgspec.Struct, frozen=True):
-    """``state/<agent>``: an agent's estimate of itself.
+    """An agent's estimate of itself, in its ``Done`` (on ``state/<agent>`` in older recordings).
 
     Robot: ``pose = [x, y, theta]`` with a 3x3 ``covariance``; ``updated`` tells whether a
     ToTal fix was fused this tick and ``known_beacons`` how many beacon positions it holds.

@@ -3,7 +3,7 @@
 The semantic parts read the message kinds of :mod:`bus.messages`: agents from ``Hello``, ticks
 from ``Tick``, the radio from ``Radio`` (transmissions) and ``ChannelReport`` (every receiver's
 delivery and drop decisions), the control plane from ``Stats`` (published) against the file's
-own counts (recorded), localization from ``state/<robot>`` against ``truth/<robot>`` at equal
+own counts (recorded), localization from each robot's state (in its ``done``) against the ``truths`` at equal
 ``sim_ns``; a ``[deployment]`` or ``[coverage]`` scenario adds its section
 (:mod:`recordings.deployment`, :mod:`recordings.coverage`), fed in the same pass.
 

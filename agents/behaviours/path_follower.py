@@ -175,7 +175,7 @@ class RobotBehaviour:
         return float(w_right), float(w_left)
 
     def state(self, sim_ns: int, tick: int, pose: np.ndarray, updated: bool) -> State:
-        """The robot's ``state/<id>``: its estimated pose ``(3,)``, the filter's covariance, whether it fused a fix."""
+        """The robot's state (sent in its ``Done``): its estimated pose ``(3,)``, the filter's covariance, whether it fused a fix."""
         return State(
             sim_ns=sim_ns,
             tick=tick,
