@@ -311,54 +311,27 @@ def _joseph(x0: float, x1: float, x2: float, p, r, y, si) -> tuple[tuple[float, 
     K = P S^-1, x' = x + K y (heading wrapped), P' = (I - K) P (I - K)^T + K R K^T (Joseph's
     form, valid for any gain; not symmetrized). Returns (x' (3 floats), P' (9 floats)).
     """
-    p00, p01, p02, p10, p11, p12, p20, p21, p22 = p
-    i00, i01, i02, i10, i11, i12, i20, i21, i22 = si
-    k00 = p00 * i00 + p01 * i10 + p02 * i20
-    k01 = p00 * i01 + p01 * i11 + p02 * i21
-    k02 = p00 * i02 + p01 * i12 + p02 * i22
-    k10 = p10 * i00 + p11 * i10 + p12 * i20
-    k11 = p10 * i01 + p11 * i11 + p12 * i21
-    k12 = p10 * i02 + p11 * i12 + p12 * i22
-    k20 = p20 * i00 + p21 * i10 + p22 * i20
-    k21 = p20 * i01 + p21 * i11 + p22 * i21
-    k22 = p20 * i02 + p21 * i12 + p22 * i22
+    k = _mul33(p, si)
+    k00, k01, k02, k10, k11, k12, k20, k21, k22 = k
     y0, y1, y2 = y
     x = (x0 + (k00 * y0 + k01 * y1 + k02 * y2), x1 + (k10 * y0 + k11 * y1 + k12 * y2),
          wrap(x2 + (k20 * y0 + k21 * y1 + k22 * y2)))
-    # A = I - K; M = A P; then M A^T.
-    a00, a01, a02 = 1.0 - k00, -k01, -k02
-    a10, a11, a12 = -k10, 1.0 - k11, -k12
-    a20, a21, a22 = -k20, -k21, 1.0 - k22
-    m00 = a00 * p00 + a01 * p10 + a02 * p20
-    m01 = a00 * p01 + a01 * p11 + a02 * p21
-    m02 = a00 * p02 + a01 * p12 + a02 * p22
-    m10 = a10 * p00 + a11 * p10 + a12 * p20
-    m11 = a10 * p01 + a11 * p11 + a12 * p21
-    m12 = a10 * p02 + a11 * p12 + a12 * p22
-    m20 = a20 * p00 + a21 * p10 + a22 * p20
-    m21 = a20 * p01 + a21 * p11 + a22 * p21
-    m22 = a20 * p02 + a21 * p12 + a22 * p22
-    # N = K R; then N K^T.
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-    n00 = k00 * r00 + k01 * r10 + k02 * r20
-    n01 = k00 * r01 + k01 * r11 + k02 * r21
-    n02 = k00 * r02 + k01 * r12 + k02 * r22
-    n10 = k10 * r00 + k11 * r10 + k12 * r20
-    n11 = k10 * r01 + k11 * r11 + k12 * r21
-    n12 = k10 * r02 + k11 * r12 + k12 * r22
-    n20 = k20 * r00 + k21 * r10 + k22 * r20
-    n21 = k20 * r01 + k21 * r11 + k22 * r21
-    n22 = k20 * r02 + k21 * r12 + k22 * r22
-    p = (m00 * a00 + m01 * a01 + m02 * a02 + (n00 * k00 + n01 * k01 + n02 * k02),
-         m00 * a10 + m01 * a11 + m02 * a12 + (n00 * k10 + n01 * k11 + n02 * k12),
-         m00 * a20 + m01 * a21 + m02 * a22 + (n00 * k20 + n01 * k21 + n02 * k22),
-         m10 * a00 + m11 * a01 + m12 * a02 + (n10 * k00 + n11 * k01 + n12 * k02),
-         m10 * a10 + m11 * a11 + m12 * a12 + (n10 * k10 + n11 * k11 + n12 * k12),
-         m10 * a20 + m11 * a21 + m12 * a22 + (n10 * k20 + n11 * k21 + n12 * k22),
-         m20 * a00 + m21 * a01 + m22 * a02 + (n20 * k00 + n21 * k01 + n22 * k02),
-         m20 * a10 + m21 * a11 + m22 * a12 + (n20 * k10 + n21 * k11 + n22 * k12),
-         m20 * a20 + m21 * a21 + m22 * a22 + (n20 * k20 + n21 * k21 + n22 * k22))
-    return x, p
+    a = (1.0 - k00, -k01, -k02, -k10, 1.0 - k11, -k12, -k20, -k21, 1.0 - k22)  # I - K
+    return x, tuple(_add9(_mul33t(_mul33(a, p), a), _mul33t(_mul33(k, r), k)))
+
+
+def _mul33(a, b) -> tuple[float, ...]:
+    """a b for 3x3 matrices as 9 floats, row-major."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = a
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = b
+    return (a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21, a00 * b02 + a01 * b12 + a02 * b22,
+            a10 * b00 + a11 * b10 + a12 * b20, a10 * b01 + a11 * b11 + a12 * b21, a10 * b02 + a11 * b12 + a12 * b22,
+            a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21, a20 * b02 + a21 * b12 + a22 * b22)
+
+
+def _mul33t(a, b) -> tuple[float, ...]:
+    """a b^T for 3x3 matrices as 9 floats, row-major."""
+    return _mul33(a, (b[0], b[3], b[6], b[1], b[4], b[7], b[2], b[5], b[8]))
 
 
 def covariance_trigger(P: np.ndarray, threshold: float) -> bool:
