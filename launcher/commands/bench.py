@@ -1,4 +1,4 @@
-"""``swarm bench {localization,deployment,coverage,swarm,replay}``: benchmarks.
+"""``swarm bench {localization,deployment,coverage,swarm,floor,replay}``: benchmarks.
 
 A benchmark prints ratios measured side by side in one run (never a timed test). Each bench
 module exposes ``run(**options) -> dict`` and ``format_table(result) -> str``.
@@ -17,6 +17,7 @@ BENCHES = {
     "deployment": "launcher.bench_deployment",
     "coverage": "launcher.bench_coverage",
     "swarm": "launcher.bench_swarm",
+    "floor": "launcher.bench_floor",
     "replay": "launcher.bench_replay",
 }
 
@@ -29,8 +30,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         sub = inner.add_parser(name, help=f"the {name} benchmark")
         sub.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
         sub.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
+        if name in ("swarm", "floor"):
+            default = 100 if name == "swarm" else 1000
+            sub.add_argument("--agents", type=positive_int, default=default, help=f"number of agents (default: {default})")
         if name == "swarm":
-            sub.add_argument("--agents", type=positive_int, default=100, help="number of agents (default: 100)")
             sub.add_argument("--inproc", action="store_true", help="also run it in one process: RTF side by side, same digest")
             sub.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: 30; 2 with --quick)")
             sub.add_argument("--no-open-run", dest="access", action="store_false",
@@ -43,6 +46,8 @@ def _run(args: argparse.Namespace) -> int:
     options = {"quick": args.quick}
     if args.bench == "swarm":
         options.update(agents=args.agents, inproc=args.inproc, duration=args.duration, access=args.access)
+    elif args.bench == "floor":
+        options.update(agents=args.agents)
     result = module.run(**options)
     print(json.dumps(result, indent=2) if args.json else module.format_table(result))
     return 0

@@ -1,4 +1,4 @@
-"""A crashed agent is reported and recorded while the run goes on; the swarm bench smoke-runs."""
+"""A crashed agent is reported and recorded while the run goes on; the swarm and floor benches smoke-run."""
 
 import json
 import os
@@ -6,7 +6,7 @@ import signal
 import threading
 import time
 
-from launcher import bench_swarm, runner
+from launcher import bench_floor, bench_swarm, runner
 from agents import scenario as scn
 from recordings import reader
 
@@ -39,3 +39,16 @@ def test_bench_swarm_quick_measures_what_it_reports():
     table = bench_swarm.format_table(result)
     assert "real-time factor" in table and "recorder msgs/s vs bare subscriber" in table
     json.dumps(result)  # --json prints it
+
+
+def test_bench_floor_quick_answers_every_tick_and_the_sink_hears_all():
+    result = bench_floor.run(quick=True)
+    for mode in ("callback", "hop"):
+        r = result[mode]
+        # Every tick waited for all 12 answers; the sink heard each clock, each answer and the stop.
+        assert r["agents"] == 12 and r["ticks"] == 20
+        assert r["sink_messages"] == r["published"] == 20 * 13 + 1
+        assert r["rtf"] == r["ticks_per_s"] * bench_floor.DT_S > 0
+        assert r["cpu_us_per_agent_tick"]["agents"] > 0
+    assert "answering from the main thread: real-time factor" in bench_floor.format_table(result)
+    json.dumps(result)
