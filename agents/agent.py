@@ -10,6 +10,7 @@ from typing import Any
 
 from agents import behaviours
 from agents import scenario as scn
+from agents.scenario.stored import Stored, resolve
 from bus import lockstep
 from bus.messages import Join
 
@@ -47,8 +48,10 @@ def from_join(join: Join, s: scn.Scenario | None = None) -> tuple[Any, str]:
     return scn.agent(join.kind, join.spec, source=join.id), join.kind
 
 
-def main(connect: str, run: str, s: scn.Scenario, agent: str, join: Join | None = None) -> None:
-    """Body of one agent process: a scenario agent, or (``join``) one spawned at run time."""
+def main(connect: str, run: str, s: scn.Scenario | Stored, agent: str, join: Join | None = None) -> None:
+    """Body of one agent process: a scenario agent, or (``join``) one spawned at run time; ``s``
+    the scenario or where the launcher stored it (:mod:`agents.scenario.stored`)."""
+    s = resolve(s)
     struct, kind = from_join(join, s) if join is not None else find(s, agent)
     join_ns = join.sim_ns if join is not None else 0
     lockstep.serve(connect, run, lambda bus: core(bus, s, struct, kind, join_ns))

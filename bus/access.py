@@ -274,10 +274,11 @@ def dictionary_file(text: str) -> Iterator[str]:
             os.unlink(path)
 
 
-def write_private(path: Path, config: dict[str, Any]) -> Path:
-    """Write ``config`` as JSON (valid JSON5) to ``path``, readable and writable by the user only."""
+def write_private(path: Path, config: dict[str, Any] | bytes) -> Path:
+    """Write ``config`` (bytes as they are, else as JSON: valid JSON5) to ``path``, readable and
+    writable by the user only, in a directory only the user can enter when it is new."""
     path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as f:
-        json.dump(config, f, indent=2)
+    with os.fdopen(fd, "wb") as f:
+        f.write(config if isinstance(config, bytes) else json.dumps(config, indent=2).encode())
     return path

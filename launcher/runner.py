@@ -29,6 +29,7 @@ import msgspec
 
 from bus import keys, messages
 from agents import scenario as scn
+from agents.scenario import stored
 from launcher.faults import HangSchedule, expected_crashes
 
 #: Agents connecting at once (started, liveliness token not yet seen): the router's accept
@@ -116,11 +117,16 @@ def new_nonce() -> str:
     return secrets.token_hex(4)
 
 
-def credentials_path(run: str) -> Path:
-    """Where ``swarm run`` writes the observer's Zenoh client config for run ``run`` (private
-    directory, user-only file, removed when the run ends)."""
+def run_file(run: str, suffix: str) -> Path:
+    """A file of run ``run`` in the user's private directory (``beaconswarm-<uid>`` under
+    ``$XDG_RUNTIME_DIR`` or the temporary directory), removed when the run ends."""
     base = os.environ.get("XDG_RUNTIME_DIR") or tempfile.gettempdir()
-    return Path(base) / f"beaconswarm-{os.getuid()}" / f"{run}.json5"
+    return Path(base) / f"beaconswarm-{os.getuid()}" / f"{run}{suffix}"
+
+
+def credentials_path(run: str) -> Path:
+    """Where ``swarm run`` writes the observer's Zenoh client config for run ``run`` (user-only)."""
+    return run_file(run, ".json5")
 
 
 def default_out(s: scn.Scenario) -> Path:
@@ -279,6 +285,11 @@ def execute(
         zs = stack.enter_context(session.client(link(endpoint, acl.LAUNCHER)))
         if key_space_in_use(zs, run):
             raise UsageError(f"run id {run!r}: the key space {keys.prefix(run)}/ is in use on {endpoint} (another run is alive there)")
+        # Every process reads the scenario from one file instead of its own pickled copy.
+        data, sha256 = stored.encode(s)
+        stored_at = acl.write_private(run_file(run, ".scenario.pickle"), data)
+        stack.callback(stored_at.unlink, missing_ok=True)
+        shared = stored.Stored(str(stored_at), sha256)
         if access is not None:
             creds = acl.write_private(credentials_path(run), access.observer_config(endpoint))
             stack.callback(creds.unlink, missing_ok=True)
@@ -348,7 +359,7 @@ def execute(
                         break
                 time.sleep(0.005)
             where = endpoints[agents.index(join.id) % len(endpoints)]
-            supervisor.start(join.id, AGENT_TARGET, connect=agent_link(where, join.id), run=run, s=s, agent=join.id, join=join)
+            supervisor.start(join.id, AGENT_TARGET, connect=agent_link(where, join.id), run=run, s=shared, agent=join.id, join=join)
 
         try:
             # More routers, each linked to the launcher's; agent i connects to endpoints[i % n].
@@ -378,7 +389,7 @@ def execute(
                 phase("recorder", 1, 1)
             # Announced once the recorder listens, like everything the run publishes.
             bus.publish(keys.HELLO, "launcher", messages.Hello(sim_ns=0, id="launcher", kind="launcher", pid=os.getpid()))
-            world_kwargs: dict[str, Any] = dict(connect=link(endpoint, acl.WORLD), run=run, s=s, realtime=realtime)
+            world_kwargs: dict[str, Any] = dict(connect=link(endpoint, acl.WORLD), run=run, s=shared, realtime=realtime)
             if stall_s is not None:
                 world_kwargs["stall_s"] = stall_s
             phases["recorder"] = time.monotonic() - t0 - phases["routers"]
@@ -403,7 +414,7 @@ def execute(
                     break
                 for _ in range(min(len(pending), BATCH - (len(started) - up))):
                     agent = pending.pop(0)
-                    supervisor.start(agent, AGENT_TARGET, connect=agent_link(router_of[agent], agent), run=run, s=s, agent=agent)
+                    supervisor.start(agent, AGENT_TARGET, connect=agent_link(router_of[agent], agent), run=run, s=shared, agent=agent)
                     started.append(agent)
                 time.sleep(0.005)
             with lock:
@@ -436,7 +447,7 @@ def execute(
                         except RuntimeError as exc:  # the pool is spent: the world drops it as never saying hello
                             print(f"swarm: {join.id} cannot join: {exc}", file=sys.stderr, flush=True)
                             continue
-                        supervisor.start(join.id, AGENT_TARGET, connect=joiner, run=run, s=s, agent=join.id, join=join)
+                        supervisor.start(join.id, AGENT_TARGET, connect=joiner, run=run, s=shared, agent=join.id, join=join)
                         agents.append(join.id)
                 try:
                     payload = ticks.get(timeout=0.1)

@@ -27,6 +27,9 @@ def test_killed_robot_is_reported_recorded_and_the_run_completes(small_scenario,
     time.sleep(0.5)
     for pid in result.pids.values():  # every child of the run is gone
         assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
+    # ... and so are the run's private files: the stored scenario every process read, the observer config.
+    assert not runner.run_file(result.run, ".scenario.pickle").exists()
+    assert not runner.credentials_path(result.run).exists()
 
 
 def test_bench_swarm_quick_measures_what_it_reports():
