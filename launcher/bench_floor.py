@@ -1,16 +1,19 @@
-"""``swarm bench floor --agents N``: the transport's floor, N null agents in lockstep on one router.
+"""``swarm bench floor --agents N [--active A]``: the transport's floor, N null agent processes in
+lockstep on one router, A of them answering each tick.
 
 Every null agent is its own process, started like a real one (the run's forkserver,
-:class:`launcher.supervisor.Supervisor`), with a client session on one loopback router. It
-subscribes to ``swarm/<run>/clock`` and answers each tick with one ``done/<agent>`` the size of a
-robot's real ``Done``, from the Zenoh callback itself: no decode, no step, no thread hop (with
-``hop``: handed to the main thread first, as :func:`bus.lockstep.run_agent` does). The driver
+:class:`launcher.supervisor.Supervisor`), with a client session on one loopback router. An active
+one subscribes to ``swarm/<run>/clock`` and answers each tick with one ``done/<agent>`` the size of
+a robot's real ``Done``, from the Zenoh callback itself: no decode, no step, no thread hop (with
+``hop``: handed to the main thread first, as :func:`bus.lockstep.run_agent` does). An idle one
+only holds its session, as a beacon with nothing to send or hear does in most ticks. The driver
 (the launcher's stand-in, holding the router as the launcher does) announces tick k+1 once it has
 every answer to tick k; a counting subscriber on ``swarm/<run>/**`` in a process of its own
-stands in for the recorder. That is one message in and one out per agent and tick, the least any
-lockstep protocol on this transport pays, so the ticks per second measured here, times dt, bound
-the real-time factor of any swarm of N processes on this machine, whatever its agents compute.
-The time until every token is up bounds its start-up the same way.
+stands in for the recorder. That is one message in and one out per active agent and tick, the
+least any lockstep protocol on this transport pays, so the ticks per second measured here, times
+dt, bound the real-time factor of any swarm of N processes with A busy in each tick on this
+machine, whatever its agents compute. The time until every token is up bounds its start-up the
+same way.
 """
 
 from __future__ import annotations
@@ -29,8 +32,9 @@ DONE_BYTES = 160
 DT_S = 0.1
 
 
-def null_agent(connect: str, run: str, agent: str, hop: bool) -> None:
-    """Process body: answer every ``clock`` sample with ``done/<agent>`` until the clock says ``stop``."""
+def null_agent(connect: str, run: str, agent: str, hop: bool, active: bool = True) -> None:
+    """Process body: answer every ``clock`` sample with ``done/<agent>`` until the clock says
+    ``stop``; an idle one (not ``active``) only holds its session until ``control/stop``."""
     import zenoh
 
     pad = bytes(DONE_BYTES - 8)
@@ -48,7 +52,11 @@ def null_agent(connect: str, run: str, agent: str, hop: bool) -> None:
             else:
                 done.put(tick + pad)
 
-        session.declare_subscriber(keys.key(run, keys.CLOCK), on_clock)
+        if active:
+            session.declare_subscriber(keys.key(run, keys.CLOCK), on_clock)
+        else:
+            session.declare_subscriber(keys.key(run, keys.CONTROL, "stop"), lambda _sample: stop.set())
+            hop = False
         session.liveliness().declare_token(keys.key(run, keys.ALIVE, agent))
         while not stop.is_set():
             if not hop:
@@ -66,10 +74,11 @@ def counting_sink(connect: str, run: str, out: Any) -> None:
 
     count = [0]
     stop = threading.Event()
+    clock = keys.key(run, keys.CLOCK)
 
     def on_sample(sample: Any) -> None:
         count[0] += 1
-        if sample.payload.to_bytes() == b"stop":
+        if str(sample.key_expr) == clock and sample.payload.to_bytes() == b"stop":  # the driver's last message
             stop.set()
 
     with zenoh.open(bus_session.config(mode="client", connect=connect)) as session:
@@ -94,15 +103,17 @@ def _cpu_by_role(supervisor: Any) -> dict[str, float]:
     return {"driver_and_router": _cpu_s(os.getpid()), "sink": _cpu_s(supervisor.processes["sink"].pid), "agents": agents}
 
 
-def _lockstep(agents: int, ticks: int, hop: bool) -> dict[str, Any]:
-    """One run of ``agents`` null agents for ``ticks`` ticks; start-up, tick rate, messages counted."""
+def _lockstep(agents: int, ticks: int, hop: bool, active: int | None = None) -> dict[str, Any]:
+    """One run of ``agents`` null agent processes, the first ``active`` of them (default: all)
+    answering, for ``ticks`` ticks; start-up, tick rate, CPU, messages counted."""
+    active = agents if active is None else active
     import zenoh
 
     from launcher.supervisor import Supervisor
 
     run = f"floor{agents}{'h' if hop else ''}-{os.getpid()}"
     supervisor = Supervisor()
-    result: dict[str, Any] = {"agents": agents, "hop": hop, "ticks": ticks}
+    result: dict[str, Any] = {"agents": agents, "active": active, "hop": hop, "ticks": ticks}
     alive: set[str] = set()
     answered = [0]
     all_up, all_done = threading.Event(), threading.Event()
@@ -114,7 +125,7 @@ def _lockstep(agents: int, ticks: int, hop: bool) -> dict[str, Any]:
 
     def on_done(_sample: Any) -> None:
         answered[0] += 1
-        if answered[0] == agents:
+        if answered[0] == active:
             all_done.set()
 
     with bus_session.router() as where, bus_session.client(where) as session:
@@ -126,7 +137,8 @@ def _lockstep(agents: int, ticks: int, hop: bool) -> dict[str, Any]:
             start = time.perf_counter()
             supervisor.start("sink", "launcher.bench_floor.counting_sink", connect=where, run=run, out=out)
             for i in range(agents):
-                supervisor.start(f"n{i}", "launcher.bench_floor.null_agent", connect=where, run=run, agent=f"n{i}", hop=hop)
+                supervisor.start(f"n{i}", "launcher.bench_floor.null_agent", connect=where, run=run, agent=f"n{i}", hop=hop,
+                                 active=i < active)
             if not all_up.wait(60 + agents * 0.2):
                 raise TimeoutError(f"{len(alive)} of {agents + 1} floor processes up")
             result["alive_s"] = time.perf_counter() - start
@@ -140,37 +152,41 @@ def _lockstep(agents: int, ticks: int, hop: bool) -> dict[str, Any]:
                 all_done.clear()
                 clock.put(tick.to_bytes(8, "little"))
                 if not all_done.wait(30.0):
-                    raise TimeoutError(f"tick {tick}: {answered[0]} of {agents} answers")
+                    raise TimeoutError(f"tick {tick}: {answered[0]} of {active} answers")
             wall = time.perf_counter() - start
             cpu = {role: spent - cpu_before[role] for role, spent in _cpu_by_role(supervisor).items()}
+            session.put(keys.key(run, keys.CONTROL, "stop"), b"stop")
             clock.put(b"stop")
             result["sink_messages"] = out.get(timeout=30.0)
         finally:
             supervisor.shutdown(grace=5.0)
     result.update(wall_s=wall, ticks_per_s=ticks / wall, rtf=ticks / wall * DT_S,
-                  published=ticks * (agents + 1) + 1, us_per_agent_tick=wall / ticks / agents * 1e6,
-                  cpu_us_per_agent_tick={role: spent / ticks / agents * 1e6 for role, spent in cpu.items()})
+                  published=ticks * (active + 1) + 2, us_per_agent_tick=wall / ticks / active * 1e6,
+                  cpu_us_per_agent_tick={role: spent / ticks / active * 1e6 for role, spent in cpu.items()})
     return result
 
 
-def run(quick: bool = False, agents: int = 1000, ticks: int | None = None) -> dict[str, Any]:
-    """The floor at ``agents`` null agents, answering in the callback and after a thread hop."""
+def run(quick: bool = False, agents: int = 1000, active: int | None = None, ticks: int | None = None) -> dict[str, Any]:
+    """The floor at ``agents`` null agent processes of which ``active`` answer each tick (default:
+    all), answering in the callback and after a thread hop."""
     if quick:
         agents = min(agents, 12)
+    active = agents if active is None else min(active, agents)
     ticks = ticks or (20 if quick else 100)
-    return {"agents": agents, "dt": DT_S,
-            "callback": _lockstep(agents, ticks, hop=False), "hop": _lockstep(agents, ticks, hop=True)}
+    return {"agents": agents, "active": active, "dt": DT_S,
+            "callback": _lockstep(agents, ticks, hop=False, active=active),
+            "hop": _lockstep(agents, ticks, hop=True, active=active)}
 
 
 def format_table(result: dict[str, Any]) -> str:
     """The two floors side by side, with the issue's target."""
-    rows = [("null agents (dt = 0.1 s)", f"{result['agents']}")]
+    rows = [("null agent processes, answering each tick (dt = 0.1 s)", f"{result['agents']}, {result['active']}")]
     for name, label in (("callback", "answering in the Zenoh callback"), ("hop", "answering from the main thread")):
         r = result[name]
         rows.append((f"{label}: real-time factor", f"{r['rtf']:.2f}   ({r['ticks_per_s']:.1f} ticks/s, "
-                                                     f"{r['us_per_agent_tick']:.0f} us wall per agent-tick)"))
+                                                     f"{r['us_per_agent_tick']:.0f} us wall per answering agent-tick)"))
         rows.append((f"{label}: all alive (s)", f"{r['alive_s']:.1f}"))
-        rows.append((f"{label}: CPU us per agent-tick", ", ".join(f"{role} {us:.0f}" for role, us in r["cpu_us_per_agent_tick"].items())))
+        rows.append((f"{label}: CPU us per answering agent-tick", ", ".join(f"{role} {us:.0f}" for role, us in r["cpu_us_per_agent_tick"].items())))
         rows.append((f"{label}: sink counted / published", f"{r['sink_messages']} / {r['published']}"))
     rows.append(("ratio hop / callback", f"{result['hop']['rtf'] / result['callback']['rtf']:.2f}"))
     width = max(len(k) for k, _ in rows)

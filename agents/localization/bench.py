@@ -25,21 +25,27 @@ from agents.localization.total import _total_block, total
 
 _C_SOURCE = r"""
 #include <math.h>
+/* ToTal written the fast way: each cot as cos/sin of one sincos (one division, no tan), the third
+   cot from the other two (Eq. 11's identity), one reciprocal of the determinant for both
+   coordinates and the 1/|D| output. */
 void total_c(long n, const double *b, const double *a, double *out) {
   for (long i = 0; i < n; i++) {
     const double *bb = b + 6 * i, *aa = a + 3 * i;
     double x1 = bb[0] - bb[2], y1 = bb[1] - bb[3], x3 = bb[4] - bb[2], y3 = bb[5] - bb[3];
-    double t12 = 1.0 / tan(aa[1] - aa[0]), t23 = 1.0 / tan(aa[2] - aa[1]);
+    double s12, c12, s23, c23;
+    sincos(aa[1] - aa[0], &s12, &c12);
+    sincos(aa[2] - aa[1], &s23, &c23);
+    double t12 = c12 / s12, t23 = c23 / s23;
     double t31 = (1.0 - t12 * t23) / (t12 + t23);
     double x12 = x1 + t12 * y1, y12 = y1 - t12 * x1;
     double x23 = x3 - t23 * y3, y23 = y3 + t23 * x3;
     double x31 = (x3 + x1) + t31 * (y3 - y1), y31 = (y3 + y1) - t31 * (x3 - x1);
     double k31 = x1 * x3 + y1 * y3 + t31 * (x1 * y3 - x3 * y1);
-    double d = (x12 - x23) * (y23 - y31) - (y12 - y23) * (x23 - x31);
-    double xr = bb[2] + k31 * (y12 - y23) / d, yr = bb[3] + k31 * (x23 - x12) / d;
+    double inv = 1.0 / ((x12 - x23) * (y23 - y31) - (y12 - y23) * (x23 - x31));
+    double xr = bb[2] + k31 * (y12 - y23) * inv, yr = bb[3] + k31 * (x23 - x12) * inv;
     double th = atan2(bb[1] - yr, bb[0] - xr) - aa[0];
     if (th > M_PI) th -= 2 * M_PI; else if (th <= -M_PI) th += 2 * M_PI;
-    out[4 * i] = xr; out[4 * i + 1] = yr; out[4 * i + 2] = th; out[4 * i + 3] = 1.0 / fabs(d);
+    out[4 * i] = xr; out[4 * i + 1] = yr; out[4 * i + 2] = th; out[4 * i + 3] = fabs(inv);
   }
 }
 """
@@ -51,7 +57,7 @@ def _compile_c(folder: Path):
         return None
     src, lib = folder / "total.c", folder / "libtotal.so"
     src.write_text(_C_SOURCE)
-    done = subprocess.run([cc, "-O3", "-march=native", "-shared", "-fPIC", "-o", str(lib), str(src), "-lm"], capture_output=True)
+    done = subprocess.run([cc, "-O3", "-march=native", "-D_GNU_SOURCE", "-shared", "-fPIC", "-o", str(lib), str(src), "-lm"], capture_output=True)
     if done.returncode != 0:
         return None
     fn = ctypes.CDLL(str(lib)).total_c

@@ -33,6 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         if name in ("swarm", "floor"):
             default = 100 if name == "swarm" else 1000
             sub.add_argument("--agents", type=positive_int, default=default, help=f"number of agents (default: {default})")
+        if name == "floor":
+            sub.add_argument("--active", type=positive_int, default=None,
+                             help="agents that answer each tick, the others only hold a session (default: all)")
         if name == "swarm":
             sub.add_argument("--inproc", action="store_true", help="also run it in one process: RTF side by side, same digest")
             sub.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: 30; 2 with --quick)")
@@ -47,7 +50,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.bench == "swarm":
         options.update(agents=args.agents, inproc=args.inproc, duration=args.duration, access=args.access)
     elif args.bench == "floor":
-        options.update(agents=args.agents)
+        options.update(agents=args.agents, active=args.active)
     result = module.run(**options)
     print(json.dumps(result, indent=2) if args.json else module.format_table(result))
     return 0

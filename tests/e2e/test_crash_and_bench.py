@@ -45,12 +45,13 @@ def test_bench_swarm_quick_measures_what_it_reports():
 
 
 def test_bench_floor_quick_answers_every_tick_and_the_sink_hears_all():
-    result = bench_floor.run(quick=True)
+    result = bench_floor.run(quick=True, active=8)
     for mode in ("callback", "hop"):
         r = result[mode]
-        # Every tick waited for all 12 answers; the sink heard each clock, each answer and the stop.
-        assert r["agents"] == 12 and r["ticks"] == 20
-        assert r["sink_messages"] == r["published"] == 20 * 13 + 1
+        # Every tick waited for the 8 active agents' answers (4 more processes idle); the sink heard
+        # each clock, each answer and the two stops, nothing from the idle ones.
+        assert r["agents"] == 12 and r["active"] == 8 and r["ticks"] == 20
+        assert r["sink_messages"] == r["published"] == 20 * (8 + 1) + 2
         assert r["rtf"] == r["ticks_per_s"] * bench_floor.DT_S > 0
         assert r["cpu_us_per_agent_tick"]["agents"] > 0
     assert "answering from the main thread: real-time factor" in bench_floor.format_table(result)
