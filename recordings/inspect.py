@@ -3,7 +3,8 @@
 The semantic parts read the message kinds of :mod:`bus.messages`: agents from ``Hello``, ticks
 from ``Tick``, the radio from ``Radio`` (transmissions) and ``ChannelReport`` (every receiver's
 delivery and drop decisions), the control plane from ``Stats`` (published) against the file's
-own counts (recorded), localization from each robot's state (in its ``done``) against the ``truths`` at equal
+own counts (recorded; a verbatim repeat of the world's resent row or reading counts once, as in its
+``Stats`` and the digest), localization from each robot's state (in its ``done``) against the ``truths`` at equal
 ``sim_ns``; a ``[deployment]`` or ``[coverage]`` scenario adds its section
 (:mod:`recordings.deployment`, :mod:`recordings.coverage`), fed in the same pass.
 
@@ -22,7 +23,7 @@ import msgspec
 from bus import keys, messages
 from bus.codec import decoder
 from recordings import coverage, deployment, reader
-from recordings.digest import digest_of
+from recordings.digest import RESENT, digest_of
 
 NS_PER_S = 1e9
 
@@ -54,6 +55,9 @@ def _per_robot(states: dict[tuple[str, int], list[float]], truths: dict[tuple[st
 def summarize(path: Path) -> dict[str, Any]:
     """The summary of the recording at ``path`` (see the module docstring); JSON-ready."""
     topics: Counter[str] = Counter()
+    # The world's resends (agents.world.clock.RESEND_S): verbatim repeats its Stats count once.
+    resent: Counter[str] = Counter()
+    seen: set[tuple[str, int, bytes]] = set()
     agents: dict[str, dict[str, Any]] = {}
     ticks: set[int] = set()
     sent = malformed = 0
@@ -79,6 +83,12 @@ def summarize(path: Path) -> dict[str, Any]:
     cover = coverage.Accumulator.from_attachments(attachments, f"{path}: {coverage.SCENARIO}")
     for record in reader.records(path):
         topics[record.key] += 1
+        parts = record.key.split("/", 3)
+        if len(parts) > 2 and parts[2] in RESENT:
+            copy = (record.key, record.sim_ns, bytes(record.data))
+            if copy in seen:
+                resent[record.key] += 1
+            seen.add(copy)
         triples.append((record.sim_ns, record.key, record.data))
         sim_end = max(sim_end, record.sim_ns)
         wall_start = record.publish_ns if wall_start is None else min(wall_start, record.publish_ns)
@@ -136,7 +146,7 @@ def summarize(path: Path) -> dict[str, Any]:
     errors = _position_errors(states, truths)
     sim_seconds = sim_end / NS_PER_S
     wall_seconds = (wall_end - wall_start) / NS_PER_S if wall_start is not None else 0.0
-    recorded = {k: topics.get(k, 0) for k in published}
+    recorded = {k: topics.get(k, 0) - resent.get(k, 0) for k in published}
     return {
         "file": str(path),
         "run": meta.get("run", {}),
@@ -155,6 +165,7 @@ def summarize(path: Path) -> dict[str, Any]:
             "published": sum(published.values()),
             "recorded": sum(recorded.values()),
             "missing": {k: n - recorded[k] for k, n in sorted(published.items()) if recorded[k] < n},
+            "resent": sum(resent.values()),
         },
         "localization": {
             "samples": len(errors),
@@ -197,7 +208,8 @@ def format_summary(s: dict[str, Any]) -> str:
         f"messages       {s['messages']} on {len(s['topics'])} keys ({s['malformed']} malformed)",
         f"radio          sent {radio['sent']}, delivered {radio['delivered']}, dropped: {dropped}",
         f"control plane  published {control['published']}, recorded {control['recorded']}"
-        + (f", missing {sum(control['missing'].values())}" if control["missing"] else ""),
+        + (f", missing {sum(control['missing'].values())}" if control["missing"] else "")
+        + (f" ({control['resent']} resent rows or readings counted once)" if control.get("resent") else ""),
         f"localization   rmse {figure(loc['rmse'])} m, max error {figure(loc['max_error'])} m over {loc['samples']} states",
     ]
     for robot, r in loc.get("robots", {}).items():

@@ -91,7 +91,7 @@ def test_summary_of_known_content(tmp_path):
     assert s["topics"][keys.key(RUN, keys.RADIO, "b1")] == 11
     assert sum(s["topics"].values()) == s["messages"] == len(rows)
     assert s["control_plane"] == {"published": 1 + 10 + 4 + 1 + 11 + 1 + 6 + 1, "recorded": 34,
-                                  "missing": {keys.key(RUN, keys.STATE, "r1"): 1}}
+                                  "missing": {keys.key(RUN, keys.STATE, "r1"): 1}, "resent": 0}
     assert s["localization"]["samples"] == 4
     assert s["localization"]["rmse"] == pytest.approx(math.sqrt((25 + 0 + 1 + 4) / 4))
     assert s["localization"]["max_error"] == pytest.approx(5.0)
@@ -151,3 +151,24 @@ def test_cli_os_errors_exit_2_naming_the_file(tmp_path, capsys, monkeypatch):
     assert swarm(["inspect", str(tmp_path / "locked.mcap")]) == 2
     err = capsys.readouterr().err
     assert "locked.mcap: " in err and "Permission denied" in err and "Traceback" not in err
+
+
+def test_the_worlds_verbatim_resend_counts_once_in_the_control_plane(tmp_path):
+    """The world publishes an unanswered row or reading again (agents.world.clock.RESEND_S) and
+    its Stats count it once: so does the control plane's recorded count; other repeats still count."""
+    path = tmp_path / "resent.mcap"
+    k = lambda kind, name=None: keys.key(RUN, kind, name)  # noqa: E731
+    row = [make(messages.Links, sim_ns=tick * S, tick=tick, messages=[], links={}) for tick in range(2)]
+    radio = make(messages.Radio, sim_ns=0, src="b1", seq=0, tick=0, dst="*", body=messages.PositionReply(position=(1.0, 2.0), variance=0.1))
+    rows = [(k(keys.LINKS, "b1"), 0, row[0]), (k(keys.LINKS, "b1"), 0, row[0]),  # tick 0's row, resent
+            (k(keys.LINKS, "b1"), S, row[1]),
+            (k(keys.RADIO, "b1"), 0, radio), (k(keys.RADIO, "b1"), 0, radio),  # a radio repeat is no resend
+            (k(keys.STATS, "world"), S, make(messages.Stats, sim_ns=S, process="world", published={k(keys.LINKS, "b1"): 2})),
+            (k(keys.STATS, "b1"), S, make(messages.Stats, sim_ns=S, process="b1", published={k(keys.RADIO, "b1"): 1}))]
+    with RecordingWriter(path, chunk_size=1000) as writer:
+        writer.add_metadata("run", {"scenario": "demo", "seed": "1"})
+        for i, (key, sim, data) in enumerate(rows):
+            writer.add(key, sim, 10**9 + i, data)
+    s = summarize(path)
+    assert s["topics"][k(keys.LINKS, "b1")] == 3 and s["topics"][k(keys.RADIO, "b1")] == 2
+    assert s["control_plane"] == {"published": 3, "recorded": 4, "missing": {}, "resent": 1}
