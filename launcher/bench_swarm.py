@@ -126,6 +126,9 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
             rtf=outcome.rtf,
             stopped=outcome.stopped,
             failures=len(outcome.failures),
+            # Agents the world gave up on (stalled past its wall-clock bound, crashed): content lost,
+            # so the digest of such a run differs from an undisturbed one's.
+            dropped=[f"{agent}: {why}" for agent, why in outcome.dropped],
         )
         if access:
             # The same run without authentication and ACL: what access control costs.
@@ -176,7 +179,8 @@ def format_table(result: dict[str, Any]) -> str:
         ("PSS total (MiB)", fmt(result.get("pss_total_mib"), ".0f")),
         ("ticks / s (dt = 0.1 s)", fmt(result.get("ticks_per_s"), ".1f")),
         ("real-time factor", fmt(result.get("rtf")) + "   target >= 1 at 300"),
-        ("run ended", f"{result.get('stopped')}, {result.get('failures')} failed processes"),
+        ("run ended", f"{result.get('stopped')}, {result.get('failures')} failed processes, "
+                      f"{len(result.get('dropped', []))} agents dropped" + (f" ({result['dropped'][0]}, ...)" if result.get("dropped") else "")),
     ]
     opened = result.get("open")
     if isinstance(opened, dict):

@@ -34,7 +34,7 @@ def test_killed_robot_is_reported_recorded_and_the_run_completes(small_scenario,
 
 def test_bench_swarm_quick_measures_what_it_reports():
     result = bench_swarm.run(quick=True)
-    assert result["stopped"] == "completed" and result["failures"] == 0
+    assert result["stopped"] == "completed" and result["failures"] == 0 and result["dropped"] == []
     assert result["ticks"] == 20 and result["rtf"] > 0
     assert result["pss_agent_mib_mean"] > 1
     assert result["control_published"] == result["control_recorded"] > 0
