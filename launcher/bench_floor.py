@@ -22,6 +22,7 @@ import os
 import queue
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 from bus import keys, session as bus_session
@@ -91,7 +92,7 @@ def counting_sink(connect: str, run: str, out: Any) -> None:
 def _cpu_s(pid: int) -> float:
     """User + system CPU seconds of process ``pid`` so far (``/proc/<pid>/stat``), 0 if gone."""
     try:
-        fields = open(f"/proc/{pid}/stat").read().rpartition(")")[2].split()
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
     except OSError:
         return 0.0
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")

@@ -57,7 +57,8 @@ def summarize(path: Path) -> dict[str, Any]:
     topics: Counter[str] = Counter()
     # The world's resends (agents.world.clock.RESEND_S): verbatim repeats its Stats count once.
     resent: Counter[str] = Counter()
-    seen: set[tuple[str, int, bytes]] = set()
+    # a resend repeats the newest message on its key, so the last one per key is all to keep
+    last: dict[str, tuple[int, bytes]] = {}
     agents: dict[str, dict[str, Any]] = {}
     ticks: set[int] = set()
     sent = malformed = 0
@@ -85,10 +86,10 @@ def summarize(path: Path) -> dict[str, Any]:
         topics[record.key] += 1
         parts = record.key.split("/", 3)
         if len(parts) > 2 and parts[2] in RESENT:
-            copy = (record.key, record.sim_ns, bytes(record.data))
-            if copy in seen:
+            copy = (record.sim_ns, bytes(record.data))
+            if last.get(record.key) == copy:
                 resent[record.key] += 1
-            seen.add(copy)
+            last[record.key] = copy
         triples.append((record.sim_ns, record.key, record.data))
         sim_end = max(sim_end, record.sim_ns)
         wall_start = record.publish_ns if wall_start is None else min(wall_start, record.publish_ns)

@@ -26,7 +26,7 @@ from agents.localization.total import _total_block, total
 _C_SOURCE = r"""
 #include <math.h>
 /* ToTal written the fast way: each cot as cos/sin of one sincos (one division, no tan), the third
-   cot from the other two (Eq. 11's identity), one reciprocal of the determinant for both
+   cot from the other two (T31 = (1 - T12 T23) / (T12 + T23), Eq. 8), one reciprocal of the determinant for both
    coordinates and the 1/|D| output. */
 void total_c(long n, const double *b, const double *a, double *out) {
   for (long i = 0; i < n; i++) {

@@ -2,7 +2,7 @@
 
 Passed as an argument, a scenario travels pickled through the forkserver's pipe once per
 process, and above the pipe's 64 KiB the launcher's start of each process blocks until the child
-has been forked and has read it: at 1000 agents (a 82 KB pickle) 12 of the 25 ms a start took,
+has been forked and has read it: at 1000 agents (an 82 KB pickle) 12 of the 25 ms a start took,
 and starts are serial. So the launcher writes the pickle once, user-only in its private run
 directory, and every process gets this small reference; :func:`resolve` reads the file back and
 refuses it unless its SHA-256 is the one the launcher computed (the file is trusted only as far
