@@ -18,19 +18,22 @@ same way.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import queue
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
 from bus import keys, session as bus_session
 
 #: Bytes of one answer: a robot's ``Done`` with its estimate, as encoded in the 300-agent bench.
 DONE_BYTES = 160
+
 #: The runtime's step, for the real-time factor of a tick rate.
 DT_S = 0.1
+
+_LIBC = ctypes.CDLL(None, use_errno=True)  # clock_getcpuclockid, for other processes' CPU time
 
 
 def null_agent(connect: str, run: str, agent: str, hop: bool, active: bool = True) -> None:
@@ -90,12 +93,17 @@ def counting_sink(connect: str, run: str, out: Any) -> None:
 
 
 def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of process ``pid`` so far (``/proc/<pid>/stat``), 0 if gone."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
-    except OSError:
+    """User + system CPU seconds of process ``pid`` so far, 0 if gone.
+
+    Read from the process's CPU-time clock (``clock_getcpuclockid(3)``), in nanoseconds: a quick
+    run's agent spends a few ms, below the 10 ms ticks of ``/proc/<pid>/stat``."""
+    clock = ctypes.c_int()
+    if _LIBC.clock_getcpuclockid(pid, ctypes.byref(clock)) != 0:
         return 0.0
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    try:
+        return time.clock_gettime(clock.value)
+    except OSError:  # exited between the two calls
+        return 0.0
 
 
 def _cpu_by_role(supervisor: Any) -> dict[str, float]:
