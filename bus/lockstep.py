@@ -207,6 +207,8 @@ class AgentCore:
         self.final_done = False  # answered the final tick or said it leaves: waiting for release
         self.finished = False
         self.undecodable = 0  # delivered radio bodies no registered body type matches
+        self.answer: Done | None = None  # the Done of the last tick this agent played
+        self.answered_again = 0  # times it published that Done again (see _answer_again)
         #: Scripted faults of this agent (agents.world.faults): tick -> the message a ``raise``
         #: throws at its first step at or after it; tick -> wall seconds a ``slow`` answer waits.
         self.raise_at = dict(raise_at or {})
@@ -244,12 +246,16 @@ class AgentCore:
                 self._reject(key, f"a reading for {s.agent!r}")
             elif s is not None and s.tick >= self.tick and self._first(self.senses, s.tick, s, key):
                 self.senses[s.tick] = s
+            elif s is not None:
+                self._answer_again(s.tick)
         elif key == self._links_key:
             row = t.decode(payload, Links, key)
             if row is not None and row.tick >= self.tick and self._first(self.rows, row.tick, row, key):
                 self.rows[row.tick] = row
                 for k, p in t.fetch_radio(row.messages):
                     self.take(k, p)
+            elif row is not None and not self.sensed:
+                self._answer_again(row.tick)
         elif key == self._end_key or key == self._leave_key:
             # The release: only once this agent answered its last tick (a release before that
             # would not be the world's, which sends it only after taking that Done).
@@ -272,6 +278,15 @@ class AgentCore:
 
     def _reject(self, key: str, why: str) -> None:
         reject_counted(self.transport, self.me, key, why)
+
+    def _answer_again(self, tick: int) -> None:
+        """The message that woke this agent for ``tick`` came again after it answered: the world
+        resent it (agents.world.clock.RESEND_S) for want of that answer, lost when a session to
+        the router dropped and reconnected. Publish the same Done again (the world takes one, a
+        verbatim repeat counts once in the digest and in :meth:`stats`)."""
+        if self.answer is not None and self.answer.tick == tick:
+            self.transport.publish(keys.DONE, self.me, self.answer)
+            self.answered_again += 1
 
     # ------------------------------------------------------------------ ticks
 
@@ -360,9 +375,9 @@ class AgentCore:
         actuation = None if result.actuation is None else tuple(float(a) for a in result.actuation)
         if tick in self.slow:
             time.sleep(self.slow[tick])  # a ``slow`` fault: late by the wall clock, nothing else
-        t.publish(keys.DONE, me, Done(sim_ns=sim_ns, tick=tick, agent=me, actuation=actuation, sent=sent,
-                                      wake=wake, spawn=spawn, leave=bool(result.leave) and not final,
-                                      idle=bool(result.idle), state=result.state))
+        self.answer = Done(sim_ns=sim_ns, tick=tick, agent=me, actuation=actuation, sent=sent, wake=wake, spawn=spawn,
+                           leave=bool(result.leave) and not final, idle=bool(result.idle), state=result.state)
+        t.publish(keys.DONE, me, self.answer)
         self.last_ns = sim_ns
         self.tick = tick + 1
         if final or result.leave:
@@ -372,7 +387,11 @@ class AgentCore:
             self.final_done = True
 
     def stats(self) -> Stats:
-        return Stats(sim_ns=self.last_ns, process=self.me, published=self.transport.published(), malformed=self.transport.malformed)
+        """Publish counters; a Done published again counts once (as the world's resends do)."""
+        published = self.transport.published()
+        if self.answered_again:
+            published[self.transport.key(keys.DONE, self.me)] -= self.answered_again
+        return Stats(sim_ns=self.last_ns, process=self.me, published=published, malformed=self.transport.malformed)
 
 
 class _Stop(Exception):
@@ -437,19 +456,29 @@ _WAKE = ("", b"")
 IDLE_WAIT_S = 5.0
 
 
-def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None) -> str:
+#: Wall seconds the world's liveliness token may stay away before a waiting agent takes the world
+#: for gone. A token can vanish and come back while the world lives on: its session to the
+#: router dropped and reconnected (seen once with 1000 agents at tick 1 on 2 cores, when every
+#: agent ended "world gone" and the world then called them all crashed). A world that really
+#: ended also ends the run: the launcher stops the agents (SIGTERM) before this runs out.
+WORLD_GRACE_S = 10.0
+
+
+def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None,
+              world_grace_s: float = WORLD_GRACE_S) -> str:
     """Drive ``core`` from ``bus`` (a :class:`bus.session.Bus`) until the world releases it.
 
     Returns why it ended: ``"final"`` (released), ``"stopped"`` (SIGTERM / ``stop``) or
-    ``"world gone"``. Publishes ``stats/<me>`` and waits for the recorder's flush barrier
-    before returning in every case.
+    ``"world gone"`` (the world's token away for ``world_grace_s`` while this agent waits for a
+    tick; at once if it has answered its last one). Publishes ``stats/<me>`` and waits for the
+    recorder's flush barrier before returning in every case.
     """
     stop = stop or threading.Event()
-    world_gone = threading.Event()
+    lost: list[float] = []  # when the world's token vanished, while it stays away
 
     def on_alive(process: str, alive: bool) -> None:
-        if process == "world" and not alive:
-            world_gone.set()
+        if process == "world":
+            lost[:] = [] if alive else [time.monotonic()]
             bus.inbox.put(_WAKE)
 
     def take(item: tuple[str, bytes]) -> None:
@@ -465,12 +494,17 @@ def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None) ->
         while not core.finished:
             if stop.is_set():
                 raise _Stop("stopped")
-            if world_gone.is_set() and (core.final_done or not (core.senses or core.rows)):
-                if core.final_done:
-                    break
-                raise _Stop("world gone")
+            wait = 0.1 if core.final_done else IDLE_WAIT_S
+            since = lost[0] if lost else None
+            if since is not None and core.final_done:
+                break  # answered its last tick: only the release was still to come
+            if since is not None and not (core.senses or core.rows):
+                away = time.monotonic() - since
+                if away >= world_grace_s:
+                    raise _Stop("world gone")
+                wait = min(wait, world_grace_s - away)
             try:
-                take(bus.inbox.get(timeout=0.1 if core.final_done else IDLE_WAIT_S))
+                take(bus.inbox.get(timeout=wait))
             except queue.Empty:
                 continue
             while True:  # drain without blocking before stepping

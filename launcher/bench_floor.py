@@ -18,7 +18,6 @@ same way.
 
 from __future__ import annotations
 
-import ctypes
 import os
 import queue
 import threading
@@ -26,14 +25,13 @@ import time
 from typing import Any
 
 from bus import keys, session as bus_session
+from launcher.usage import cpu_s
 
 #: Bytes of one answer: a robot's ``Done`` with its estimate, as encoded in the 300-agent bench.
 DONE_BYTES = 160
 
 #: The runtime's step, for the real-time factor of a tick rate.
 DT_S = 0.1
-
-_LIBC = ctypes.CDLL(None, use_errno=True)  # clock_getcpuclockid, for other processes' CPU time
 
 
 def null_agent(connect: str, run: str, agent: str, hop: bool, active: bool = True) -> None:
@@ -92,24 +90,10 @@ def counting_sink(connect: str, run: str, out: Any) -> None:
         out.put(count[0])
 
 
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of process ``pid`` so far, 0 if gone.
-
-    Read from the process's CPU-time clock (``clock_getcpuclockid(3)``), in nanoseconds: a quick
-    run's agent spends a few ms, below the 10 ms ticks of ``/proc/<pid>/stat``."""
-    clock = ctypes.c_int()
-    if _LIBC.clock_getcpuclockid(pid, ctypes.byref(clock)) != 0:
-        return 0.0
-    try:
-        return time.clock_gettime(clock.value)
-    except OSError:  # exited between the two calls
-        return 0.0
-
-
 def _cpu_by_role(supervisor: Any) -> dict[str, float]:
     """CPU seconds so far of the driver (with the router), the sink and all null agents together."""
-    agents = sum(_cpu_s(p.pid) for name, p in supervisor.processes.items() if name != "sink")
-    return {"driver_and_router": _cpu_s(os.getpid()), "sink": _cpu_s(supervisor.processes["sink"].pid), "agents": agents}
+    agents = sum(cpu_s(p.pid) for name, p in supervisor.processes.items() if name != "sink")
+    return {"driver_and_router": cpu_s(os.getpid()), "sink": cpu_s(supervisor.processes["sink"].pid), "agents": agents}
 
 
 def _lockstep(agents: int, ticks: int, hop: bool, active: int | None = None) -> dict[str, Any]:

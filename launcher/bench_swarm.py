@@ -11,7 +11,9 @@ message rate against a bare Zenoh subscriber (``recordings.bench.recorder_throug
 from __future__ import annotations
 
 import math
+import os
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +21,7 @@ import numpy as np
 
 from agents import scenario as scn
 from launcher.progress import run_progress
+from launcher.usage import cpu_s, pss_kib
 
 #: Beacons per unit area of the bench's mission (one per 0.25 m^2 cell) and the radio/sensor range.
 CELL_M = 0.5
@@ -59,17 +62,6 @@ def swarm_scenario(agents: int, duration: float, seed: int = 0) -> scn.Scenario:
     )
 
 
-def pss_kib(pid: int) -> int | None:
-    """Proportional set size of ``pid`` in KiB (``/proc/<pid>/smaps_rollup``), None if gone."""
-    try:
-        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-            if line.startswith("Pss:"):
-                return int(line.split()[1])
-    except OSError:
-        return None
-    return None
-
-
 def _sample_memory(result: dict[str, Any], pids: dict[str, int], agent_ids: set[str]) -> None:
     samples = {name: pss_kib(pid) for name, pid in pids.items()}
     agents = [v for name, v in samples.items() if v is not None and name in agent_ids]
@@ -80,6 +72,54 @@ def _sample_memory(result: dict[str, Any], pids: dict[str, int], agent_ids: set[
         result["pss_agent_mib_mean"] = float(np.mean(agents)) / 1024
         result["pss_agent_mib_max"] = float(np.max(agents)) / 1024
         result["pss_total_mib"] = float(sum(v for v in samples.values() if v is not None)) / 1024
+
+
+class SteadyWindow:
+    """The CPU of every process of a run, by role, over its second half (the start's transient,
+    when every agent declares its first radio pairs, left out), and the real-time factor there.
+
+    Fed the run's processes (``started``) and its ticks (``tick``): when the launcher hears tick
+    ``k`` announced, ticks ``< k`` are done, so the window from the announcement of tick ``a`` to
+    that of the last tick ``b`` holds ``b - a`` ticks of work.
+    """
+
+    def __init__(self, s: scn.Scenario) -> None:
+        self.dt = s.dt
+        self.robots = set(scn.agent_ids(s, "robot"))
+        self.beacons = set(scn.agent_ids(s, "beacon"))
+        self.pids: dict[str, int] = {}
+        self.marks: list[tuple[int, float, dict[str, float]]] = []
+
+    def role(self, name: str) -> str:
+        if name in self.robots:
+            return "robots"
+        if name in self.beacons:
+            return "beacons"
+        return "routers" if name.startswith("router") else name
+
+    def cpu(self) -> dict[str, float]:
+        """CPU seconds so far by role; the launcher's process holds the main Zenoh router."""
+        by_role: dict[str, float] = {"launcher_and_router": cpu_s(os.getpid())}
+        for name, pid in self.pids.items():
+            role = self.role(name)
+            by_role[role] = by_role.get(role, 0.0) + cpu_s(pid)
+        return by_role
+
+    def tick(self, tick: int, last: int) -> None:
+        if tick in (max(1, last // 2), last) and all(tick != t for t, _, _ in self.marks):
+            self.marks.append((tick, time.perf_counter(), self.cpu()))
+
+    def result(self) -> dict[str, Any] | None:
+        if len(self.marks) < 2:
+            return None
+        (a, wall_a, cpu_a), (b, wall_b, cpu_b) = self.marks[0], self.marks[-1]
+        ticks, wall = b - a, wall_b - wall_a
+        spent = {role: cpu_b[role] - cpu_a.get(role, 0.0) for role in cpu_b}
+        return {"from_tick": a, "ticks": ticks, "wall_s": wall, "rtf": ticks * self.dt / wall,
+                "cpu_cores": sum(spent.values()) / wall,
+                "cpu_ms_per_tick": {role: 1e3 * v / ticks for role, v in sorted(spent.items())},
+                "cpu_us_per_robot_tick": 1e6 * spent.get("robots", 0.0) / ticks / max(1, len(self.robots)),
+                "cpu_us_per_beacon_tick": 1e6 * spent.get("beacons", 0.0) / ticks / max(1, len(self.beacons))}
 
 
 def run(quick: bool = False, agents: int = 100, routers: int | None = None, inproc: bool = False,
@@ -113,9 +153,19 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
         out = Path(tmp) / "bench.mcap"
         # Memory is sampled once every agent is up (sessions open, subscriptions declared).
         agent_ids = set(scn.agent_ids(s, "beacon") + scn.agent_ids(s, "robot"))
+        steady = SteadyWindow(s)
+
+        def started(pids: dict[str, int]) -> None:
+            steady.pids = pids
+            _sample_memory(result, pids, agent_ids)
+
         with run_progress(s.dt, f"bench swarm: {result['agents']} agent processes") as shown:
-            outcome = runner.execute(s, out, routers=routers, on_started=lambda pids: _sample_memory(result, pids, agent_ids),
-                                     progress=shown, on_phase=shown.phase)
+
+            def progress(tick: int, last: int) -> None:
+                steady.tick(tick, last)
+                shown(tick, last)
+
+            outcome = runner.execute(s, out, routers=routers, on_started=started, progress=progress, on_phase=shown.phase)
         result.update(
             routers=outcome.routers,
             startup=outcome.startup,
@@ -129,6 +179,7 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
             # Agents the world gave up on (stalled past its wall-clock bound, crashed): content lost,
             # so the digest of such a run differs from an undisturbed one's.
             dropped=[f"{agent}: {why}" for agent, why in outcome.dropped],
+            steady=steady.result(),
         )
         if access:
             # The same run without authentication and ACL: what access control costs.
@@ -179,6 +230,15 @@ def format_table(result: dict[str, Any]) -> str:
         ("PSS total (MiB)", fmt(result.get("pss_total_mib"), ".0f")),
         ("ticks / s (dt = 0.1 s)", fmt(result.get("ticks_per_s"), ".1f")),
         ("real-time factor", fmt(result.get("rtf")) + "   target >= 1 at 300"),
+    ]
+    steady = result.get("steady")
+    if isinstance(steady, dict):
+        rows += [
+            (f"  in the second half (ticks {steady['from_tick']}+, {steady['ticks']} ticks)", f"{fmt(steady['rtf'])}   ({fmt(steady['cpu_cores'])} cores busy)"),
+            ("  CPU ms per tick by role", ", ".join(f"{role} {ms:.1f}" for role, ms in steady["cpu_ms_per_tick"].items())),
+            ("  CPU us per robot-tick / beacon-tick", f"{steady['cpu_us_per_robot_tick']:.0f} / {steady['cpu_us_per_beacon_tick']:.0f}"),
+        ]
+    rows += [
         ("run ended", f"{result.get('stopped')}, {result.get('failures')} failed processes, "
                       f"{len(result.get('dropped', []))} agents dropped" + (f" ({result['dropped'][0]}, ...)" if result.get("dropped") else "")),
     ]

@@ -90,6 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if os.environ.get("RUST_LOG"):  # debugging aid: Zenoh's log of this process's routers (on stdout)
+        import zenoh
+
+        zenoh.init_log_from_env_or("error")
     try:
         return int(args.func(args) or 0)
     except (UsageError, ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as exc:

@@ -90,6 +90,10 @@ def _child(target: str, death_signal: int, kwargs: dict[str, Any], launcher: int
     if launcher is not None:
         watch_launcher(launcher, death_signal)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if os.environ.get("RUST_LOG"):  # debugging aid: Zenoh's own log (its tracing writes to stdout)
+        import zenoh
+
+        zenoh.init_log_from_env_or("error")
     module, _, function = target.rpartition(".")
     body = getattr(importlib.import_module(module), function)
     profile = os.environ.get("SWARM_PROFILE_DIR")  # debugging aid: one cProfile dump per child

@@ -25,8 +25,9 @@ from recordings import reader
 STABLE_METADATA = ("scenario", "seed")
 
 _MALFORMED = b"malformed:"
-#: Key kinds the world may publish twice, verbatim (its rows and readings).
-RESENT = frozenset({keys.LINKS, keys.SENSE})
+#: Key kinds published twice, verbatim, for want of an answer: the world's rows and readings,
+#: and an agent's Done again when they come again (bus.lockstep.AgentCore._answer_again).
+RESENT = frozenset({keys.LINKS, keys.SENSE, keys.DONE})
 
 
 def _strip(value: Any) -> Any:
@@ -62,8 +63,9 @@ def canonical_entries(messages: Iterable[tuple[int, str, bytes]]) -> list[tuple[
     """``(sim_ns, key below the run prefix, canonical payload)`` of every message, in the
     digest's order: what :func:`digest_of` hashes (and what ``swarm verify`` compares)."""
     entries = sorted((sim_ns, relative_key(key), canonical_payload(data)) for sim_ns, key, data in messages)
-    # The world's resend of a row or reading that went unanswered (agents.world.clock.RESEND_S)
-    # is the same message again: a verbatim repeat of those counts once (any other repeat counts).
+    # The world's resend of a row or reading that went unanswered (agents.world.clock.RESEND_S),
+    # and the Done answering it again, are the same message again: a verbatim repeat of those
+    # counts once (any other repeat counts).
     return [e for i, e in enumerate(entries) if not (i and e == entries[i - 1] and e[1].split("/", 1)[0] in RESENT)]
 
 

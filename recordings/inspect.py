@@ -55,7 +55,8 @@ def _per_robot(states: dict[tuple[str, int], list[float]], truths: dict[tuple[st
 def summarize(path: Path) -> dict[str, Any]:
     """The summary of the recording at ``path`` (see the module docstring); JSON-ready."""
     topics: Counter[str] = Counter()
-    # The world's resends (agents.world.clock.RESEND_S): verbatim repeats its Stats count once.
+    # Verbatim repeats for want of an answer (the world's resends, agents.world.clock.RESEND_S, and an
+    # agent's Done again): the publishers' Stats count them once.
     resent: Counter[str] = Counter()
     # a resend repeats the newest message on its key, so the last one per key is all to keep
     last: dict[str, tuple[int, bytes]] = {}

@@ -1,8 +1,10 @@
 """Lockstep bookkeeping: seeds, and a radio inbox whose decisions ignore arrival order."""
 
 import itertools
+import queue
 import subprocess
 import sys
+import threading
 
 import numpy as np
 
@@ -95,3 +97,76 @@ def test_partition_and_duplicates():
     inbox.add(radio("a", 200))
     _, dropped = inbox.decide(1, [("a", 200)], {"a": Link(in_range=True, partitioned=True)}, decide)
     assert dropped == [("a", 200, "partition")]
+
+
+class _WatchedBus:
+    """What :func:`lockstep.run_agent` uses of a bus, with the world's token under the test's hand."""
+
+    def __init__(self) -> None:
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.watchers: list = []
+        self.published: list[str] = []
+
+    def watch_alive(self, callback, process=None) -> None:
+        self.watchers.append(callback)
+
+    def world(self, alive: bool) -> None:
+        for callback in self.watchers:
+            callback("world", alive)
+
+    def publish(self, kind, name, message) -> None:
+        self.published.append(kind)
+
+    def flush_to_recorder(self, timeout: float = 10.0) -> bool:
+        return True
+
+
+class _WaitingCore:
+    """An agent between two ticks: nothing pending, released by the sample ``b"end"``."""
+
+    me, tick, senses, rows, final_done, finished = "b0", 3, {}, {}, False, False
+
+    def start(self) -> None:
+        pass
+
+    def take(self, key: str, payload: bytes) -> None:
+        self.finished = self.finished or payload == b"end"
+
+    def poll(self) -> bool:
+        return False
+
+    def stats(self) -> str:
+        return "stats"
+
+
+def test_an_agent_outlives_a_flap_of_the_worlds_token():
+    # The token vanishes and comes back (the world's session reconnected): the agent waits on
+    # and is released as usual, however long the flap lasted within the grace.
+    bus = _WatchedBus()
+    core = _WaitingCore()
+
+    def flap() -> None:
+        bus.world(False)
+        bus.world(True)
+        bus.inbox.put(("swarm/r/control/end", b"end"))
+
+
+    threading.Timer(0.05, flap).start()
+    assert lockstep.run_agent(bus, core, world_grace_s=3600.0) == "final"
+    assert bus.published == [keys.STATS]
+
+
+def test_an_agent_ends_when_the_worlds_token_stays_away():
+    bus = _WatchedBus()
+    core = _WaitingCore()
+    threading.Timer(0.05, bus.world, (False,)).start()
+    assert lockstep.run_agent(bus, core, world_grace_s=0.01) == "world gone"
+    assert bus.published == [keys.STATS] and not core.finished
+
+
+def test_an_agent_that_answered_its_last_tick_ends_with_the_world_at_once():
+    bus = _WatchedBus()
+    core = _WaitingCore()
+    core.final_done = True
+    threading.Timer(0.05, bus.world, (False,)).start()
+    assert lockstep.run_agent(bus, core, world_grace_s=3600.0) == "final"

@@ -55,3 +55,49 @@ def test_the_first_reading_of_a_tick_stands_and_a_different_second_is_rejected()
     assert c.transport.malformed == 1 and c.senses[2] == first
     c.take(key, codec.encode(Sense(sim_ns=0, tick=3, agent="r2")))  # another agent's reading
     assert c.transport.malformed == 2 and 3 not in c.senses
+
+
+class Counting(Transport):
+    """The transport above, keeping what the agent publishes and counting it as a bus does."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sent: list[tuple[str, bytes]] = []
+
+    def publish(self, kind, name, message):
+        self.sent.append((self.key(kind, name), codec.encode(message)))
+
+    def publish_key(self, full, message):
+        self.sent.append((full, codec.encode(message)))
+
+    def published(self):
+        counts: dict[str, int] = {}
+        for key, _ in self.sent:
+            counts[key] = counts.get(key, 0) + 1
+        return counts
+
+
+class Still:
+    def step(self, tick, sim_ns, sense, received):
+        return lockstep.StepResult(actuation=(0.1, 0.2))
+
+
+def test_a_reading_that_comes_again_after_the_answer_is_answered_again_verbatim():
+    # The world resends a reading when the Done for it did not arrive (lost on a dropped link):
+    # the agent publishes the very same Done again, and its Stats count that Done once.
+    c = lockstep.AgentCore(Counting(), "me", behaviour=Still(), run_seed=1, sensed=True, kind="robot")
+    key, done = keys.key(RUN, keys.SENSE, "me"), keys.key(RUN, keys.DONE, "me")
+    reading = codec.encode(Sense(sim_ns=0, tick=0, agent="me"))
+    c.take(key, reading)
+    assert c.poll() and [k for k, _ in c.transport.sent] == [done]
+    c.take(key, reading)  # the resend
+    c.take(key, reading)  # and another
+    assert c.poll() is False  # nothing played again
+    sent = c.transport.sent
+    assert [k for k, _ in sent] == [done] * 3 and sent[1][1] == sent[2][1] == sent[0][1]
+    assert c.stats().published[done] == 1 and c.answered_again == 2
+    # The next tick's reading is played as usual; a resend of the older one is not answered.
+    c.take(key, codec.encode(Sense(sim_ns=100_000_000, tick=1, agent="me")))
+    assert c.poll() and len(c.transport.sent) == 4
+    c.take(key, reading)
+    assert len(c.transport.sent) == 4 and c.stats().published[done] == 2

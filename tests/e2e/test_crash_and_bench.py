@@ -39,8 +39,13 @@ def test_bench_swarm_quick_measures_what_it_reports():
     assert result["pss_agent_mib_mean"] > 1
     assert result["control_published"] == result["control_recorded"] > 0
     assert result["recorder"]["lost"] == 0
+    # The second half's window: ticks 10 to 20 announced, every role of the run seen working.
+    steady = result["steady"]
+    assert steady["from_tick"] == 10 and steady["ticks"] == 10 and steady["rtf"] > 0
+    assert {"launcher_and_router", "world", "recorder", "robots", "beacons"} <= set(steady["cpu_ms_per_tick"])
+    assert steady["cpu_ms_per_tick"]["world"] > 0 and steady["cpu_us_per_robot_tick"] > 0
     table = bench_swarm.format_table(result)
-    assert "real-time factor" in table and "recorder msgs/s vs bare subscriber" in table
+    assert "real-time factor" in table and "CPU ms per tick by role" in table and "recorder msgs/s vs bare subscriber" in table
     json.dumps(result)  # --json prints it
 
 

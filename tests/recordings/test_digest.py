@@ -60,8 +60,11 @@ def test_wall_ns_inside_a_payload_and_duplicates():
 
 
 def test_a_verbatim_resend_of_a_row_or_reading_counts_once():
-    """The world publishes an unanswered row or reading again (clock.RESEND_S): same content."""
+    """The world publishes an unanswered row or reading again (clock.RESEND_S), and the agent
+    its Done again (lockstep.AgentCore._answer_again): same content."""
     row = [(5, "swarm/r/links/a", b'{"sim_ns":5,"tick":0,"agent":"a","messages":[],"links":{}}')]
     sense = [(5, "swarm/r/sense/a", b'{"sim_ns":5,"tick":0,"agent":"a"}')]
+    done = [(5, "swarm/r/done/a", b'{"sim_ns":5,"tick":0,"agent":"a"}')]
     assert digest_of(row * 2) == digest_of(row) and digest_of(sense * 3) == digest_of(sense)
-    assert digest_of(row + sense) != digest_of(row)
+    assert digest_of(done * 2) == digest_of(done)
+    assert digest_of(row + sense) != digest_of(row) and digest_of(row + done) != digest_of(row)
