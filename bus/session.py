@@ -14,7 +14,7 @@ import signal
 import socket
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 
 import msgspec
 import zenoh
@@ -43,9 +43,10 @@ def endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
-def config(*, mode: str, listen: str | None = None, connect: str | Link | None = None,
+def config(*, mode: str, listen: str | Sequence[str] | None = None, connect: str | Link | None = None,
            access: dict | None = None) -> zenoh.Config:
-    """A Zenoh config: ``mode`` ``"router"`` or ``"client"``, scouting off, explicit endpoints.
+    """A Zenoh config: ``mode`` ``"router"`` or ``"client"``, scouting off, explicit endpoints
+    (``listen``: one or several).
 
     ``connect`` as a :class:`bus.access.Link` also authenticates as its user; ``access`` (a
     router's: :meth:`bus.access.Access.router_settings` with its ``dictionary`` already a file
@@ -67,7 +68,7 @@ def config(*, mode: str, listen: str | None = None, connect: str | Link | None =
     # process leaves /dev/shm/*.zenoh files behind.
     conf.insert_json5("transport/shared_memory/enabled", "false")
     if listen is not None:
-        conf.insert_json5("listen/endpoints", json.dumps([listen]))
+        conf.insert_json5("listen/endpoints", json.dumps([listen] if isinstance(listen, str) else list(listen)))
     else:
         conf.insert_json5("listen/endpoints", "[]")
     if connect is not None:
@@ -89,7 +90,7 @@ def config(*, mode: str, listen: str | None = None, connect: str | Link | None =
     return conf
 
 
-def open_router(listen: str, connect: str | Link | None = None, access: dict | None = None) -> zenoh.Session:
+def open_router(listen: str | Sequence[str], connect: str | Link | None = None, access: dict | None = None) -> zenoh.Session:
     """Open a router session listening on ``listen``; with ``access`` (a run's
     :meth:`bus.access.Access.router_settings`) it authenticates every client and enforces the ACL.
     The dictionary is on disk only while the router opens."""
@@ -100,14 +101,16 @@ def open_router(listen: str, connect: str | Link | None = None, access: dict | N
 
 
 @contextlib.contextmanager
-def router(port: int | None = None, connect: str | Link | None = None, access: dict | None = None) -> Iterator[str]:
+def router(port: int | None = None, connect: str | Link | None = None, access: dict | None = None,
+           also: Sequence[str] = ()) -> Iterator[str]:
     """Run a Zenoh router on 127.0.0.1 for the duration of the block; yields its endpoint.
 
     ``connect``: another router's endpoint to link to (Zenoh then routes between the two);
-    ``access``: see :func:`open_router`.
+    ``access``: see :func:`open_router`; ``also``: more endpoints to listen on (an address other
+    hosts reach, :mod:`launcher.netns`).
     """
     where = endpoint(port if port is not None else free_port())
-    session = open_router(where, connect, access)
+    session = open_router([where, *also], connect, access)
     try:
         yield where
     finally:

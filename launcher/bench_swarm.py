@@ -123,15 +123,21 @@ class SteadyWindow:
 
 
 def run(quick: bool = False, agents: int = 100, routers: int | None = None, inproc: bool = False,
-        duration: float | None = None, access: bool = True) -> dict[str, Any]:
+        duration: float | None = None, access: bool = True, hosts: int | None = None) -> dict[str, Any]:
     """Run the swarm benchmark; ``quick``: 12 agents, 2 simulated seconds, short recorder check.
 
     ``routers``: Zenoh routers for the run (``runner.execute``'s default when None). ``inproc``:
     also run the same scenario in one process (:mod:`launcher.inproc`) first and report its RTF
     and whether both recordings have the same digest. ``duration``: simulated seconds
     (default 30, 2 with ``quick``). ``access``: then run it once more with the router's
-    authentication and ACL off (:mod:`bus.access`), to set the cost of access control beside it."""
-    from launcher import runner
+    authentication and ACL off (:mod:`bus.access`), to set the cost of access control beside it.
+    ``hosts``: then run it once more across that many hosts, network namespaces on this machine
+    (:mod:`launcher.netns`, root), and report its RTF, start-up and whether its digest is the same."""
+    from launcher import netns, runner
+    from launcher.errors import UsageError
+
+    if hosts is not None and (why := netns.unavailable()) is not None:
+        raise UsageError(f"--hosts: no network namespaces here: {why}")
 
     if quick:
         agents = min(agents, 12)
@@ -188,6 +194,21 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
                                           on_phase=shown.phase)
             result["open"] = {"rtf": open_run.rtf, "wall_s": open_run.wall_s, "alive_s": open_run.alive_s, "stopped": open_run.stopped}
             result["access_rtf_ratio"] = outcome.rtf / open_run.rtf if open_run.rtf > 0 else float("nan")
+        if hosts is not None:
+            from recordings.digest import digest
+
+            with netns.Testbed(hosts) as bed, run_progress(s.dt, f"bench swarm: {result['agents']} agent processes on {hosts} hosts") as shown:
+                spread = SteadyWindow(s)
+
+                def spread_progress(tick: int, last: int) -> None:
+                    spread.tick(tick, last)
+                    shown(tick, last)
+
+                across = runner.execute(s, Path(tmp) / "hosts.mcap", hosts=bed.hosts, progress=spread_progress,
+                                        on_started=lambda pids: setattr(spread, "pids", pids), on_phase=shown.phase)
+            result["hosts"] = {"hosts": hosts, "rtf": across.rtf, "wall_s": across.wall_s, "alive_s": across.alive_s,
+                               "stopped": across.stopped, "dropped": [f"{a}: {why}" for a, why in across.dropped],
+                               "steady": spread.result(), "same_digest": digest(Path(tmp) / "hosts.mcap") == digest(out)}
         if inproc:
             from recordings.digest import digest
 
@@ -246,6 +267,14 @@ def format_table(result: dict[str, Any]) -> str:
     if isinstance(opened, dict):
         rows.append(("without authentication and ACL: real-time factor",
                      f"{fmt(opened.get('rtf'))}   (with them {fmt(result.get('access_rtf_ratio'))}x that, target >= 0.95)"))
+    spread = result.get("hosts")
+    if isinstance(spread, dict):
+        steady = spread.get("steady") or {}
+        rows.append((f"across {spread['hosts']} hosts (namespaces): real-time factor",
+                     f"{fmt(spread.get('rtf'))}   (second half {fmt(steady.get('rtf'))}; one host {fmt(result.get('rtf'))})"))
+        rows.append((f"across {spread['hosts']} hosts: all alive (s) / run ended", f"{fmt(spread.get('alive_s'))} / {spread.get('stopped')}, "
+                     f"{len(spread.get('dropped', []))} agents dropped"))
+        rows.append((f"across {spread['hosts']} hosts: same digest as on one host", str(spread.get("same_digest"))))
     one = result.get("inproc")
     if isinstance(one, dict):
         rows.append(("in one process: real-time factor", f"{fmt(one.get('rtf'))}   ({fmt(one.get('rtf', 0) / result['rtf'] if result.get('rtf') else None)}x the processes')"))

@@ -21,7 +21,7 @@ import tempfile
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,7 @@ from bus import keys, messages
 from agents import scenario as scn
 from agents.scenario import stored
 from launcher.faults import HangSchedule, expected_crashes
+from launcher.netns import HOST_ROUTER_PORT, Host
 
 #: Agents connecting at once (started, liveliness token not yet seen): the router's accept
 #: queue overflows when hundreds connect in one burst.
@@ -143,13 +144,13 @@ def _recorder_target() -> str | None:
 
 
 @contextlib.contextmanager
-def _router(connect: str | None, settings: dict | None) -> Iterator[str]:
+def _router(connect: str | None, settings: dict | None, also: Sequence[str] = ()) -> Iterator[str]:
     from bus import session
 
     if connect is not None:
         yield connect
     else:
-        with session.router(access=settings) as endpoint:
+        with session.router(access=settings, also=also) as endpoint:
             yield endpoint
 
 
@@ -159,12 +160,17 @@ def key_space_in_use(zs: Any, run: str) -> list[str]:
     return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
 
 
-def metadata(s: scn.Scenario, run: str) -> dict[str, str]:
-    """The run's ``run`` metadata record: scenario facts, run id, package versions."""
+def metadata(s: scn.Scenario, run: str, hosts: Sequence[Host] | None = None) -> dict[str, str]:
+    """The run's ``run`` metadata record: scenario facts, run id, package versions; across
+    ``hosts``, which agents each runs (JSON: host name -> agent ids)."""
+    import json
     from importlib import metadata as dist_metadata
 
     meta = dict(scn.describe(s))
     meta["run"] = run
+    if hosts:
+        ids = scn.agent_ids(s)
+        meta["hosts"] = json.dumps({host.name: ids[k::len(hosts)] for k, host in enumerate(hosts)})
     for dist in ("beaconswarm", "eclipse-zenoh", "numpy", "msgspec", "mcap"):
         with contextlib.suppress(dist_metadata.PackageNotFoundError):
             meta[f"version.{dist}"] = dist_metadata.version(dist)
@@ -213,6 +219,7 @@ def execute(
     secure: bool = True,
     live: int | None = None,
     on_phase: Callable[[str, int, int], None] | None = None,
+    hosts: Sequence[Host] | None = None,
 ) -> RunResult:
     """Run scenario ``s`` to completion (or until SIGINT/SIGTERM), recording to ``out``.
 
@@ -225,6 +232,10 @@ def execute(
     (:mod:`bus.access`); an external router (``connect``) applies its own rules.
     ``on_phase(name, done, total)``: start-up progress (``routers``, ``recorder``, ``world``,
     ``agents``: how many of them are up), for the eye only.
+    ``hosts``: run across these hosts (a :class:`launcher.netns.Testbed`'s), one router on each,
+    linked to the launcher's; host 0 is the launcher's own (no namespace). Agent ``i`` of the
+    scenario runs on host ``i % len(hosts)``, recorded in the ``run`` metadata (``hosts``).
+    Replaces ``routers``; not with ``connect``.
     ``live``: serve the run to Foxglove on this port of 127.0.0.1 (:mod:`recordings.live`; 0 picks
     a free one) as the run's observer; it enters no computation and publishes nothing.
     Raises :class:`launcher.errors.UsageError` if the run's key space is already in use there.
@@ -234,6 +245,8 @@ def execute(
     from launcher.errors import UsageError
     from launcher.supervisor import Supervisor, context
 
+    if hosts is not None and (connect is not None or not hosts or hosts[0].netns is not None):
+        raise ValueError("hosts: a run across hosts needs the launcher's own router and host 0 to be the launcher's")
     s = scn.with_behaviours(s)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -255,7 +268,7 @@ def execute(
     run_t0 = t0
     wall_s = float("nan")
     phases: dict[str, float] = {"routers": 0.0, "recorder": 0.0}
-    n_routers = 1 if connect is not None else (routers if routers is not None else DEFAULT_ROUTERS)
+    n_routers = len(hosts) if hosts else 1 if connect is not None else (routers if routers is not None else DEFAULT_ROUTERS)
     if n_routers < 1:
         raise ValueError(f"routers: {n_routers} is not a positive count")
     extra = [f"router{k}" for k in range(1, n_routers)]
@@ -274,6 +287,7 @@ def execute(
         if on_phase is not None:
             on_phase(name, done, total)
 
+    netns_of: dict[str, str | None] = {}  # router endpoint -> the namespace of its host (across hosts)
     controls: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     dropped: list[tuple[str, str]] = []
     faulted: list[tuple[str, str]] = []  # processes a scripted fault killed (not failures)
@@ -281,7 +295,9 @@ def execute(
     rejected = 0
     with contextlib.ExitStack() as stack:
         signals = stack.enter_context(_Signals())
-        endpoint = stack.enter_context(_router(connect, settings))
+        # Across hosts the launcher's router also listens where the other hosts reach it.
+        bridge = f"tcp/{hosts[0].address}:{session.free_port()}" if hosts else None
+        endpoint = stack.enter_context(_router(connect, settings, [bridge] if bridge else []))
         zs = stack.enter_context(session.client(link(endpoint, acl.LAUNCHER)))
         if key_space_in_use(zs, run):
             raise UsageError(f"run id {run!r}: the key space {keys.prefix(run)}/ is in use on {endpoint} (another run is alive there)")
@@ -359,16 +375,20 @@ def execute(
                         break
                 time.sleep(0.005)
             where = endpoints[agents.index(join.id) % len(endpoints)]
-            supervisor.start(join.id, AGENT_TARGET, connect=agent_link(where, join.id), run=run, s=shared, agent=join.id, join=join)
+            supervisor.start(join.id, AGENT_TARGET, netns=netns_of.get(where), connect=agent_link(where, join.id), run=run,
+                             s=shared, agent=join.id, join=join)
 
         try:
-            # More routers, each linked to the launcher's; agent i connects to endpoints[i % n].
+            # More routers, each linked to the launcher's; agent i connects to endpoints[i % n]
+            # (across hosts: each in its host's namespace, listening on its host's address).
             endpoints = [endpoint]
-            for name in extra:
-                where = session.endpoint(session.free_port())
-                supervisor.start(name, "bus.session.serve_router", listen=where, connect=link(endpoint, name), run=run,
-                                 process=name, access=settings)
+            for k, name in enumerate(extra, start=1):
+                host = hosts[k] if hosts else None
+                where = f"tcp/{host.address}:{HOST_ROUTER_PORT}" if host else session.endpoint(session.free_port())
+                supervisor.start(name, "bus.session.serve_router", netns=host.netns if host else None, listen=where,
+                                 connect=link(bridge or endpoint, name), run=run, process=name, access=settings)
                 endpoints.append(where)
+                netns_of[where] = host.netns if host else None
             if await_alive(extra):
                 raise RuntimeError(f"routers did not come up: {', '.join(await_alive(extra, 0.0))}")
             phases["routers"] = time.monotonic() - t0
@@ -381,7 +401,7 @@ def execute(
                     connect=link(endpoint, acl.RECORDER),
                     run=run,
                     path=out,
-                    metadata=metadata(s, run),
+                    metadata=metadata(s, run, hosts),
                     attachments=scn.attachments(s),
                 )
                 if await_alive(["recorder"]):
@@ -414,7 +434,8 @@ def execute(
                     break
                 for _ in range(min(len(pending), BATCH - (len(started) - up))):
                     agent = pending.pop(0)
-                    supervisor.start(agent, AGENT_TARGET, connect=agent_link(router_of[agent], agent), run=run, s=shared, agent=agent)
+                    supervisor.start(agent, AGENT_TARGET, netns=netns_of.get(router_of[agent]),
+                                     connect=agent_link(router_of[agent], agent), run=run, s=shared, agent=agent)
                     started.append(agent)
                 time.sleep(0.005)
             with lock:
@@ -442,12 +463,13 @@ def execute(
                     elif join is not None:
                         # The world waits for its hello before the tick it joins at.
                         where = endpoints[len(agents) % len(endpoints)]
+                        netns = netns_of.get(where)
                         try:
                             joiner = access.joiner(where) if access is not None else where
                         except RuntimeError as exc:  # the pool is spent: the world drops it as never saying hello
                             print(f"swarm: {join.id} cannot join: {exc}", file=sys.stderr, flush=True)
                             continue
-                        supervisor.start(join.id, AGENT_TARGET, connect=joiner, run=run, s=shared, agent=join.id, join=join)
+                        supervisor.start(join.id, AGENT_TARGET, netns=netns, connect=joiner, run=run, s=shared, agent=join.id, join=join)
                         agents.append(join.id)
                 try:
                     payload = ticks.get(timeout=0.1)

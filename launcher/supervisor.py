@@ -83,8 +83,14 @@ def watch_launcher(launcher: int, death_signal: int) -> None:
     threading.Thread(target=wait, name="launcher-watch", daemon=True).start()
 
 
-def _child(target: str, death_signal: int, kwargs: dict[str, Any], launcher: int | None = None) -> None:
-    """Entry point of every child: die with the launcher, leave Ctrl-C to it, run ``target``."""
+def _child(target: str, death_signal: int, kwargs: dict[str, Any], launcher: int | None = None,
+           netns: str | None = None) -> None:
+    """Entry point of every child: die with the launcher, leave Ctrl-C to it, enter its host's
+    network namespace (``netns``, :mod:`launcher.netns`) before any socket, run ``target``."""
+    if netns is not None:
+        from launcher.netns import enter
+
+        enter(netns)
     with contextlib.suppress(Exception):
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, death_signal)
     if launcher is not None:
@@ -119,14 +125,16 @@ class Supervisor:
         self.reported: dict[str, int] = {}
         self.killed: set[str] = set()  # ended on purpose (:meth:`kill`): not failures
 
-    def start(self, name: str, target: str, *, death_signal: int = signal.SIGKILL, **kwargs: Any) -> BaseProcess:
-        """Start ``target`` (``"package.module.function"``) as child ``name`` with ``kwargs``.
+    def start(self, name: str, target: str, *, death_signal: int = signal.SIGKILL, netns: str | None = None,
+              **kwargs: Any) -> BaseProcess:
+        """Start ``target`` (``"package.module.function"``) as child ``name`` with ``kwargs``;
+        in network namespace ``netns`` if given (a test bed's host, :mod:`launcher.netns`).
 
         ``death_signal`` reaches the child if the launcher dies without stopping it
         (:func:`watch_launcher`): SIGKILL by default (a process blocked inside Zenoh cannot run a Python
         SIGTERM handler), SIGTERM for the recorder so that it can still finish its file.
         """
-        process = self.ctx.Process(target=_child, args=(target, int(death_signal), kwargs, os.getpid()), name=name, daemon=False)
+        process = self.ctx.Process(target=_child, args=(target, int(death_signal), kwargs, os.getpid(), netns), name=name, daemon=False)
         process.start()
         self.processes[name] = process
         self.reported.pop(name, None)  # a restarted process's own end is news again

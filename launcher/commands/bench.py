@@ -39,6 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         if name == "swarm":
             sub.add_argument("--inproc", action="store_true", help="also run it in one process: RTF side by side, same digest")
             sub.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: 30; 2 with --quick)")
+            sub.add_argument("--hosts", type=positive_int, default=None,
+                             help="also run it across N hosts made of network namespaces on this machine (root): side by side")
             sub.add_argument("--no-open-run", dest="access", action="store_false",
                              help="skip the second run without authentication and ACL (their cost, side by side)")
         sub.set_defaults(func=_run)
@@ -48,7 +50,7 @@ def _run(args: argparse.Namespace) -> int:
     module = importlib.import_module(BENCHES[args.bench])
     options = {"quick": args.quick}
     if args.bench == "swarm":
-        options.update(agents=args.agents, inproc=args.inproc, duration=args.duration, access=args.access)
+        options.update(agents=args.agents, inproc=args.inproc, duration=args.duration, access=args.access, hosts=args.hosts)
     elif args.bench == "floor":
         options.update(agents=args.agents, active=args.active)
     result = module.run(**options)

@@ -1,0 +1,131 @@
+"""One run across hosts: three "hosts" on this machine (network namespaces on a bridge,
+launcher.netns), a router on each, the agents spread over them. Needs root; skipped otherwise."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from launcher import bench_swarm, netns, runner, scenarios
+from recordings import inspect, reader
+from recordings.digest import digest
+
+pytestmark = pytest.mark.netns
+
+_WHY = netns.unavailable()
+
+
+@pytest.fixture
+def bed():
+    if _WHY is not None:
+        pytest.skip(f"no network namespaces here: {_WHY}")
+    with netns.Testbed(3) as testbed:
+        yield testbed
+    # all removed: the namespaces (and with them the veth pairs) and the bridge
+    assert not any(host.netns in _namespaces() for host in testbed.hosts[1:])
+    assert subprocess.run(["ip", "link", "show", testbed.bridge], capture_output=True).returncode != 0
+
+
+def _namespaces() -> set[str]:
+    return set(os.listdir("/run/netns")) if os.path.isdir("/run/netns") else set()
+
+
+def _netns_inode(pid: int) -> int:
+    return os.stat(f"/proc/{pid}/ns/net").st_ino
+
+
+SCENARIOS = {
+    "bench": lambda: bench_swarm.swarm_scenario(12, 1.0),
+    "demo": scenarios.demo,
+    # beacons designed and deployed at run time: new processes, started on the hosts in turn
+    "deploy": lambda: scenarios.example("deploy"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_a_run_across_three_hosts_records_the_same_digest_as_on_one(tmp_path, bed, name):
+    s = SCENARIOS[name]()
+    one = runner.execute(s, tmp_path / "one.mcap")
+    where: dict[str, int] = {}
+
+    def started(pids: dict[str, int]) -> None:
+        where.update({name: _netns_inode(pid) for name, pid in pids.items()})
+
+    three = runner.execute(s, tmp_path / "three.mcap", hosts=bed.hosts, on_started=started)
+    assert one.stopped == three.stopped == "completed" and not one.failures and not three.failures
+    assert three.routers == 3 and three.dropped == one.dropped
+    assert digest(tmp_path / "one.mcap") == digest(tmp_path / "three.mcap")
+    control = inspect.summarize(tmp_path / "three.mcap")["control_plane"]
+    assert control["published"] == control["recorded"] > 0  # lossless across the hosts' links
+    # The assignment is recorded, and each process ran in its host's namespace.
+    assigned = json.loads(reader.metadata(tmp_path / "three.mcap")["run"]["hosts"])
+    ids = [b.id for b in s.beacons] + [r.id for r in s.robots]
+    assert sorted(a for agents in assigned.values() for a in agents) == sorted(ids) and len(assigned) == 3
+    if name == "deploy":  # beacons designed and deployed at run time, started on the hosts in turn
+        assert [a for a in three.pids if a not in where] and [a for a in one.pids if a not in ids and "." in a]
+    inode = {host.name: os.stat(f"/run/netns/{host.netns}").st_ino if host.netns else _netns_inode(os.getpid())
+             for host in bed.hosts}
+    for host, agents in assigned.items():
+        assert {where[a] for a in agents} == {inode[host]}
+    assert where["router1"] == inode["host1"] and where["router2"] == inode["host2"]
+    assert where["world"] == where["recorder"] == inode["host0"]
+
+
+def test_a_host_cut_off_for_two_seconds_stalls_the_run_which_then_resumes_unchanged(tmp_path, bed):
+    s = bench_swarm.swarm_scenario(12, 30.0)
+    runner.execute(s, tmp_path / "one.mcap")
+    ticks: list[int] = []
+    cut: dict[str, int] = {}
+
+    def unplug() -> None:
+        with bed.cut(2):
+            cut["at"] = ticks[-1]
+            time.sleep(2.0)
+            cut["until"] = ticks[-1]
+
+    def progress(tick: int, last: int) -> None:
+        ticks.append(tick)
+        if tick == 50:
+            threading.Thread(target=unplug).start()
+
+    result = runner.execute(s, tmp_path / "cut.mcap", hosts=bed.hosts, progress=progress)
+    assert result.stopped == "completed" and not result.failures and not result.dropped
+    # While host 2 was unplugged no tick could end (its agents' answers could not cross): at most
+    # the one in flight did. Then the run went on to its last tick.
+    assert cut["until"] <= cut["at"] + 2 and ticks[-1] == 300
+    assert digest(tmp_path / "one.mcap") == digest(tmp_path / "cut.mcap")
+    control = inspect.summarize(tmp_path / "cut.mcap")["control_plane"]
+    assert control["published"] == control["recorded"] > 0
+
+
+def test_a_host_that_vanishes_loses_its_agents_and_the_run_goes_on(tmp_path, bed):
+    s = bench_swarm.swarm_scenario(12, 6.0)
+    pids: dict[str, int] = {}
+
+    def progress(tick: int, last: int) -> None:
+        if tick == 10:
+            os.kill(pids["router2"], signal.SIGKILL)  # host 2's router: the host is gone
+
+    result = runner.execute(s, tmp_path / "gone.mcap", hosts=bed.hosts, on_started=pids.update, progress=progress)
+    assert result.stopped == "completed"
+    assigned = json.loads(reader.metadata(tmp_path / "gone.mcap")["run"]["hosts"])
+    # Every agent of host 2 was seen gone (its liveliness) and recorded crashed; no other one.
+    assert sorted(agent for agent, why in result.dropped) == sorted(assigned["host2"])
+    assert all(why.startswith("crashed") for _, why in result.dropped)
+    assert result.completed_ticks == 60
+    for name, pid in pids.items():  # no orphan: every process of the run has ended
+        assert not Path(f"/proc/{pid}").exists() or _zombie(pid), name
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] == "Z"
+    except OSError:
+        return True
