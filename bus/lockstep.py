@@ -474,11 +474,11 @@ def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None,
     recorder's flush barrier before returning in every case.
     """
     stop = stop or threading.Event()
-    lost: list[float] = []  # when the world's token vanished, while it stays away
+    lost: list[float | None] = [None]  # when the world's token vanished, while it stays away
 
     def on_alive(process: str, alive: bool) -> None:
         if process == "world":
-            lost[:] = [] if alive else [time.monotonic()]
+            lost[0] = None if alive else time.monotonic()  # one store: the main thread reads it whole
             bus.inbox.put(_WAKE)
 
     def take(item: tuple[str, bytes]) -> None:
@@ -495,7 +495,7 @@ def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None,
             if stop.is_set():
                 raise _Stop("stopped")
             wait = 0.1 if core.final_done else IDLE_WAIT_S
-            since = lost[0] if lost else None
+            since = lost[0]
             if since is not None and core.final_done:
                 break  # answered its last tick: only the release was still to come
             if since is not None and not (core.senses or core.rows):
