@@ -28,6 +28,15 @@ Everything a run publishes lives under ``swarm/<run>/``::
     swarm/<run>/viz/...              visualization (Foxglove schemas)              control plane
     swarm/<run>/replay/clock         a replay's simulated time (swarm replay)
     swarm/<run>/replay/control       a replay's queryable: pause, resume, seek, rate, status
+
+Outside every run, on the mesh that joins the hosts of runs across machines (``swarm host``)::
+
+    swarm-hosts/<host>               a worker's liveliness token
+    swarm-hosts/<host>/capacity      its queryable: cores, memory, the address it is reached at
+    swarm-hosts/<host>/assign        its queryable: start a run's router on this host
+    swarm-hosts/<host>/start         its queryable: start a run's agents on this host
+    swarm-hosts/<host>/release       its queryable: stop a run's processes on this host
+    swarm-runs/<run>                 the liveliness token of a launcher running ``run`` there
 """
 
 from __future__ import annotations
@@ -53,6 +62,11 @@ JOIN = "join"
 LEAVE = "leave"
 EVENT = "event"
 REPLAY = "replay"
+
+HOSTS_ROOT = "swarm-hosts"
+RUNS_ROOT = "swarm-runs"
+#: The queryables of a worker (``swarm-hosts/<host>/<verb>``).
+HOST_VERBS = ("capacity", "assign", "start", "release")
 
 #: Who publishes which ``control/<verb>``: the ACL lets no one else.
 CONTROL_VERBS = {
@@ -109,3 +123,21 @@ def split(full_key: str) -> tuple[str, str, str | None]:
     run, kind = parts[1], parts[2]
     name = "/".join(parts[3:]) or None
     return run, kind, name
+
+
+def host(name: str, verb: str | None = None) -> str:
+    """``swarm-hosts/<name>`` (a worker's token) or ``swarm-hosts/<name>/<verb>`` (its queryable)."""
+    if verb is not None and verb not in HOST_VERBS:
+        raise ValueError(f"host verb {verb!r} is not one of {', '.join(HOST_VERBS)}")
+    base = f"{HOSTS_ROOT}/{check_name(name, 'host name')}"
+    return base if verb is None else f"{base}/{verb}"
+
+
+def hosts() -> str:
+    """Every worker's liveliness token: ``swarm-hosts/*``."""
+    return f"{HOSTS_ROOT}/*"
+
+
+def run_on_mesh(run: str) -> str:
+    """``swarm-runs/<run>``: a launcher's token on the mesh while it runs ``run``."""
+    return f"{RUNS_ROOT}/{check_name(run, 'run id')}"

@@ -371,6 +371,63 @@ class ReplayClock(msgspec.Struct, frozen=True):
     sim_ns: int
 
 
+# ---------------------------------------------------------------- the mesh of hosts (no run's keys)
+
+
+class Capacity(msgspec.Struct, frozen=True):
+    """A worker's answer on ``swarm-hosts/<host>/capacity``: what it offers a run."""
+
+    host: str
+    address: str  # where the other hosts reach this one (its run routers listen there)
+    cores: int
+    memory_bytes: int
+    pid: int
+
+
+class Credentials(msgspec.Struct, frozen=True):
+    """A user and password of a run's dictionary (empty: the run has no access control)."""
+
+    user: str = ""
+    password: str = ""
+
+
+class AssignRouter(msgspec.Struct, frozen=True):
+    """``swarm-hosts/<host>/assign``: run ``run``'s router for this host, linked to the
+    launcher's at ``launcher`` as ``router`` (``credentials``), enforcing ``access``
+    (:meth:`bus.access.Access.router_settings`; None: none), and the run's scenario (canonical
+    TOML, validated again where it lands: never a pickle over the network)."""
+
+    run: str
+    router: str
+    launcher: str
+    credentials: Credentials
+    scenario: str
+    access: dict[str, Any] | None = None
+
+
+class StartAgents(msgspec.Struct, frozen=True):
+    """``swarm-hosts/<host>/start``: start these agents of ``run`` on this host, each with its
+    credentials, connected to the router :class:`AssignRouter` started here."""
+
+    run: str
+    agents: dict[str, Credentials]
+
+
+class Release(msgspec.Struct, frozen=True):
+    """``swarm-hosts/<host>/release``: stop every process of ``run`` on this host."""
+
+    run: str
+
+
+class HostReply(msgspec.Struct, frozen=True):
+    """A worker's reply to ``assign``, ``start`` and ``release``: ``ok``, else ``error`` says why;
+    ``router`` is the endpoint of the run's router here (after ``assign``)."""
+
+    ok: bool
+    error: str = ""
+    router: str = ""
+
+
 _BY_KIND: dict[str, type[msgspec.Struct]] = {
     keys.HELLO: Hello,
     keys.CLOCK: Tick,

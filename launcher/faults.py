@@ -21,6 +21,12 @@ def expected_crashes(s: scn.Scenario) -> set[str]:
     return {f.agent for f in s.faults if isinstance(f, scn.RaiseFault)}
 
 
+def parented(s: scn.Scenario) -> set[str]:
+    """Agents whose process a fault acts on (``kill``, ``restart``, ``hang``): the launcher signals
+    them, so they are its own children (in a run across ``swarm host`` workers they run on its host)."""
+    return {f.agent for f in s.faults if isinstance(f, (scn.KillFault, scn.RestartFault, scn.HangFault))}
+
+
 class HangSchedule:
     """The ``hang`` faults of ``s``: started at their tick, resumed by the wall clock."""
 

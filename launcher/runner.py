@@ -28,9 +28,11 @@ from typing import Any
 import msgspec
 
 from bus import keys, messages
+from bus.messages import AssignRouter, Release, StartAgents
 from agents import scenario as scn
 from agents.scenario import stored
-from launcher.faults import HangSchedule, expected_crashes
+from launcher.faults import HangSchedule, expected_crashes, parented
+from launcher.host import Mesh, MeshError, address_towards, credentials, free_port as host_free_port
 from launcher.netns import HOST_ROUTER_PORT, Host
 
 #: Agents connecting at once (started, liveliness token not yet seen): the router's accept
@@ -154,23 +156,40 @@ def _router(connect: str | None, settings: dict | None, also: Sequence[str] = ()
             yield endpoint
 
 
+def _release(mesh: Any, workers: list[str], run: str) -> None:
+    """Ask every worker of a mesh run to stop what is left of it (a worker that cannot answer
+    releases it anyway once this launcher's token leaves the mesh)."""
+    for worker in workers:
+        try:
+            mesh.ask(worker, "release", Release(run=run))
+        except Exception as exc:  # a vanished host has nothing left to stop
+            print(f"swarm: host {worker}: {exc}", file=sys.stderr, flush=True)
+
+
 def key_space_in_use(zs: Any, run: str) -> list[str]:
     """Processes already alive under ``swarm/<run>/`` on this router (a run must not share its keys)."""
     replies = zs.liveliness().get(keys.wildcard(run, keys.ALIVE), timeout=1.0)
     return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
 
 
-def metadata(s: scn.Scenario, run: str, hosts: Sequence[Host] | None = None) -> dict[str, str]:
+def placement(ids: Sequence[str], n_hosts: int, here: frozenset[str] | set[str] = frozenset()) -> dict[str, int]:
+    """Agent id -> the index of the host it runs on: agent ``i`` on host ``i % n_hosts``, except
+    the agents in ``here``, which run on host 0 (the launcher's)."""
+    return {agent: 0 if agent in here else i % n_hosts for i, agent in enumerate(ids)}
+
+
+def metadata(s: scn.Scenario, run: str, hosts: Sequence[Host] | None = None,
+             here: frozenset[str] | set[str] = frozenset()) -> dict[str, str]:
     """The run's ``run`` metadata record: scenario facts, run id, package versions; across
-    ``hosts``, which agents each runs (JSON: host name -> agent ids)."""
+    ``hosts``, which agents each runs (JSON: host name -> agent ids, :func:`placement`)."""
     import json
     from importlib import metadata as dist_metadata
 
     meta = dict(scn.describe(s))
     meta["run"] = run
     if hosts:
-        ids = scn.agent_ids(s)
-        meta["hosts"] = json.dumps({host.name: ids[k::len(hosts)] for k, host in enumerate(hosts)})
+        on = placement(scn.agent_ids(s), len(hosts), here)
+        meta["hosts"] = json.dumps({host.name: [a for a, k_a in on.items() if k_a == k] for k, host in enumerate(hosts)})
     for dist in ("beaconswarm", "eclipse-zenoh", "numpy", "msgspec", "mcap"):
         with contextlib.suppress(dist_metadata.PackageNotFoundError):
             meta[f"version.{dist}"] = dist_metadata.version(dist)
@@ -220,6 +239,8 @@ def execute(
     live: int | None = None,
     on_phase: Callable[[str, int, int], None] | None = None,
     hosts: Sequence[Host] | None = None,
+    mesh: str | None = None,
+    workers: int | str | None = None,
 ) -> RunResult:
     """Run scenario ``s`` to completion (or until SIGINT/SIGTERM), recording to ``out``.
 
@@ -236,6 +257,11 @@ def execute(
     linked to the launcher's; host 0 is the launcher's own (no namespace). Agent ``i`` of the
     scenario runs on host ``i % len(hosts)``, recorded in the ``run`` metadata (``hosts``).
     Replaces ``routers``; not with ``connect``.
+    ``mesh``, ``workers``: run across the first ``workers`` (a count, or ``"auto"``: all) hosts
+    whose ``swarm host`` workers are on the mesh router at ``mesh`` (:mod:`launcher.host`),
+    each running its share of the agents (agent ``i`` on host ``i % (workers + 1)``, host 0
+    this one; agents that join or restart at run time run here) on a router of the run it
+    starts, linked to this one's. Recorded like ``hosts``.
     ``live``: serve the run to Foxglove on this port of 127.0.0.1 (:mod:`recordings.live`; 0 picks
     a free one) as the run's observer; it enters no computation and publishes nothing.
     Raises :class:`launcher.errors.UsageError` if the run's key space is already in use there.
@@ -247,6 +273,8 @@ def execute(
 
     if hosts is not None and (connect is not None or not hosts or hosts[0].netns is not None):
         raise ValueError("hosts: a run across hosts needs the launcher's own router and host 0 to be the launcher's")
+    if (mesh is None) != (workers is None) or (mesh is not None and (connect is not None or hosts is not None)):
+        raise ValueError("mesh and workers go together, and neither with connect or hosts")
     s = scn.with_behaviours(s)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -268,10 +296,21 @@ def execute(
     run_t0 = t0
     wall_s = float("nan")
     phases: dict[str, float] = {"routers": 0.0, "recorder": 0.0}
+    offered: list[Any] = []  # the workers' Capacity, host 1 onwards
+    if mesh is not None:
+        with session.client(mesh) as probe:
+            try:
+                offered = Mesh(probe, mesh).take(workers if workers == "auto" else int(workers))  # type: ignore[arg-type]
+            except MeshError as exc:
+                raise UsageError(str(exc)) from None
+        hosts = [Host("launcher", None, address_towards(mesh))] + [Host(c.host, None, c.address) for c in offered]
     n_routers = len(hosts) if hosts else 1 if connect is not None else (routers if routers is not None else DEFAULT_ROUTERS)
     if n_routers < 1:
         raise ValueError(f"routers: {n_routers} is not a positive count")
     extra = [f"router{k}" for k in range(1, n_routers)]
+    # A worker's agents are not this launcher's children: the ones a process fault signals run here.
+    here = parented(s) if mesh is not None else set()
+    on_host = placement(agents, n_routers, here)
     # Identities for agents joining at run time: enough for a [deployment] budget's beacons.
     joiners = max(acl.JOINERS, s.deployment.budget if s.deployment is not None else 0)
     access = acl.Access(run, agents, routers=extra, joiners=joiners) if secure and connect is None else None
@@ -296,8 +335,13 @@ def execute(
     with contextlib.ExitStack() as stack:
         signals = stack.enter_context(_Signals())
         # Across hosts the launcher's router also listens where the other hosts reach it.
-        bridge = f"tcp/{hosts[0].address}:{session.free_port()}" if hosts else None
+        bridge = f"tcp/{hosts[0].address}:{host_free_port(hosts[0].address)}" if hosts else None
         endpoint = stack.enter_context(_router(connect, settings, [bridge] if bridge else []))
+        meshed = Mesh(stack.enter_context(session.client(mesh)), mesh) if mesh is not None else None
+        if meshed is not None:
+            stack.enter_context(meshed.running(run))
+            # Released at the end, and if this launcher dies its token's end releases them.
+            stack.callback(_release, meshed, [c.host for c in offered], run)
         zs = stack.enter_context(session.client(link(endpoint, acl.LAUNCHER)))
         if key_space_in_use(zs, run):
             raise UsageError(f"run id {run!r}: the key space {keys.prefix(run)}/ is in use on {endpoint} (another run is alive there)")
@@ -382,7 +426,14 @@ def execute(
             # More routers, each linked to the launcher's; agent i connects to endpoints[i % n]
             # (across hosts: each in its host's namespace, listening on its host's address).
             endpoints = [endpoint]
+            remote: dict[str, list[str]] = {}  # worker -> its agents (a mesh run)
             for k, name in enumerate(extra, start=1):
+                if meshed is not None:  # the worker of host k starts the run's router there
+                    toml = scn.to_toml_bytes(s).decode()
+                    meshed.ask(offered[k - 1].host, "assign", AssignRouter(
+                        run=run, router=name, launcher=bridge, credentials=credentials(link(bridge, name)), scenario=toml, access=settings))
+                    remote[offered[k - 1].host] = [a for a in agents if on_host[a] == k]
+                    continue
                 host = hosts[k] if hosts else None
                 where = f"tcp/{host.address}:{HOST_ROUTER_PORT}" if host else session.endpoint(session.free_port())
                 supervisor.start(name, "bus.session.serve_router", netns=host.netns if host else None, listen=where,
@@ -401,7 +452,7 @@ def execute(
                     connect=link(endpoint, acl.RECORDER),
                     run=run,
                     path=out,
-                    metadata=metadata(s, run, hosts),
+                    metadata=metadata(s, run, hosts, here),
                     attachments=scn.attachments(s),
                 )
                 if await_alive(["recorder"]):
@@ -419,9 +470,12 @@ def execute(
             phase("world", 1, 1)
             phases["world"] = time.monotonic() - t0 - phases["routers"] - phases["recorder"]
             # A sliding window of connecting agents: at most BATCH started but not yet alive.
-            pending = list(agents)
-            router_of = {agent: endpoints[i % len(endpoints)] for i, agent in enumerate(agents)}
             started: list[str] = []
+            for worker, theirs in remote.items():
+                meshed.ask(worker, "start", StartAgents(run=run, agents={a: credentials(agent_link(bridge, a)) for a in theirs}))
+                started += theirs
+            pending = [a for a in agents if a not in started]
+            router_of = {agent: endpoints[on_host[agent] if meshed is None else 0] for agent in agents}
             deadline = time.monotonic() + START_TIMEOUT_S + len(agents) * 0.05
             shown_up = -1
             while time.monotonic() < deadline and not signals.flag.is_set():
@@ -521,7 +575,7 @@ def execute(
                     if t is not None and t.final:
                         final_tick = t.tick
                 completed = final_tick if final_tick is not None else last_tick
-                supervisor.wait(agents, 30.0)
+                supervisor.wait([a for a in agents if a in supervisor.processes], 30.0)
             supervisor.terminate(agents + ["world"])
             for name, code in supervisor.failures():
                 _report_failure(bus, name, code)

@@ -72,6 +72,19 @@ def endpoint(text: str) -> str:
     return text
 
 
+def host_count(text: str) -> int | str:
+    """``auto`` or a positive count of hosts."""
+    if text == "auto":
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected auto or a positive count of hosts, got {text!r}")
+    return value
+
+
 def reachable(text: str, timeout: float = 2.0) -> str | None:
     """Why nothing accepts a TCP connection at endpoint ``text`` (None if something does, or the
     protocol is not TCP-based): a dead ``--connect`` is refused at once, not after Zenoh's timeout."""

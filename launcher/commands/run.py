@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from launcher.commands.arguments import bindable, endpoint, port, positive_float, reachable, seed
+from launcher.commands.arguments import bindable, endpoint, host_count, port, positive_float, reachable, seed
 from launcher.errors import UsageError
 from launcher.progress import TickProgress
 
@@ -29,6 +29,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: the scenario's)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
     parser.add_argument("--connect", type=endpoint, default=None, metavar="ENDPOINT", help="use an existing Zenoh router (e.g. tcp/127.0.0.1:7447)")
+    parser.add_argument("--hosts", type=host_count, default=None, metavar="auto|N",
+                        help="run across hosts: this one and N (or all) `swarm host` workers on the mesh router --mesh")
+    parser.add_argument("--mesh", type=endpoint, default=None, metavar="ENDPOINT",
+                        help="the mesh router the workers of --hosts are on (e.g. tcp/10.0.0.2:7446)")
     parser.add_argument("--inproc", action="store_true", help="run every agent inside this one process (same recording digest, no Zenoh)")
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
                         help="a scripted fault, KIND[:AGENT]@AT[,KEY=VALUE...] (e.g. kill:b2@5, hang:r1@3,wall=2; "
@@ -104,6 +108,12 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
     _check_out(out)
     if args.connect is not None and (why := reachable(args.connect)) is not None:
         raise UsageError(f"--connect: no router accepts connections at {args.connect} ({why})")
+    if (args.hosts is None) != (args.mesh is None):
+        raise UsageError("--hosts and --mesh go together: the workers to run on, and the mesh router they are on")
+    if args.hosts is not None and (args.connect is not None or args.inproc):
+        raise UsageError("--hosts: not with --connect or --inproc (a run across hosts has its own routers)")
+    if args.mesh is not None and (why := reachable(args.mesh)) is not None:
+        raise UsageError(f"--mesh: no router accepts connections at {args.mesh} ({why})")
     shown = TickProgress(s.dt)
     where = "in one process" if args.inproc else "one process per agent"
     print(f"swarm: {s.name}: {len(s.beacons)} beacons, {len(s.robots)} robots, {scn.n_ticks(s)} ticks of {s.dt} s, seed {s.seed}, {where}", file=sys.stderr)
@@ -114,7 +124,7 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
             result = execute_inproc(s, out, realtime=args.realtime, progress=shown)
         else:
             result = runner.execute(s, out, realtime=args.realtime, connect=args.connect, progress=shown, live=args.live,
-                                    on_phase=shown.phase)
+                                    on_phase=shown.phase, mesh=args.mesh, workers=args.hosts)
     except RuntimeError as exc:
         shown.close()
         print(f"swarm: error: {exc}", file=sys.stderr)
