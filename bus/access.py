@@ -79,7 +79,10 @@ class Access:
         self._next_joiner = 0
         #: The main router's Zenoh id: routers linked to it know it by this, not by a user name
         #: (user/password authentication is one-way: the connecting side proves who it is).
-        self.router_zid = f"{1 + secrets.randbelow(15):x}{secrets.token_hex(15)}"  # Zenoh refuses a leading 0
+        self.router_zid = _zid()
+        #: The extra routers' Zenoh ids: a router linked to another one than the main (a line or a
+        #: mesh of routers, launcher.runner.TOPOLOGIES) knows that one by its id too.
+        self.router_zids = {name: _zid() for name in self.routers}
 
     @staticmethod
     def agent_user(agent: str) -> str:
@@ -118,8 +121,9 @@ class Access:
         return "".join(f"{u}:{p}\n" for u, p in self._passwords.items())
 
     def router_settings(self) -> dict[str, Any]:
-        """What a router of this run needs: the dictionary, the ACL and the main router's id."""
-        return {"dictionary": self.dictionary(), "acl": acl(self), "zid": self.router_zid}
+        """What a router of this run needs: the dictionary, the ACL, the main router's id and the
+        extra routers' (``zids``: name -> id)."""
+        return {"dictionary": self.dictionary(), "acl": acl(self), "zid": self.router_zid, "zids": dict(self.router_zids)}
 
     def observer_config(self, endpoint: str) -> dict[str, Any]:
         """A Zenoh client configuration (JSON5-compatible) that attaches as the run's observer:
@@ -178,6 +182,11 @@ def _alive(rule_id: str, name_key: str) -> dict[str, Any]:
     return _rule(rule_id, ["liveliness_token"], ["ingress"], [name_key])
 
 
+def _zid() -> str:
+    """A random Zenoh id (16 bytes in hex)."""
+    return f"{1 + secrets.randbelow(15):x}{secrets.token_hex(15)}"  # Zenoh refuses a leading 0
+
+
 def acl(access: Access) -> dict[str, Any]:
     """The ``access_control`` section of the run's routers (default deny)."""
     run = access.run
@@ -222,8 +231,9 @@ def acl(access: Access) -> dict[str, Any]:
     grant("observer", [access.role_user(OBSERVER)], [*_reads("observer.hears", [f"{p}/**"]), *_watches("observer.watches", [alive])])
     if access.routers:
         grant("routers", [access.role_user(r) for r in access.routers], [_rule("routers.all", _ALL, ["ingress", "egress"], [f"{p}/**"])])
-    # A router linked to the main one knows it by its Zenoh id (it did not authenticate to us).
-    grant("main-router", None, [_rule("main-router.all", _ALL, ["ingress", "egress"], [f"{p}/**"])], zids=[access.router_zid])
+    # A router knows the one it linked to by its Zenoh id (that one did not authenticate to it).
+    grant("linked-routers", None, [_rule("linked-routers.all", _ALL, ["ingress", "egress"], [f"{p}/**"])],
+          zids=[access.router_zid, *access.router_zids.values()])
     for agent in access.agents:
         grant(f"agent.{agent}", [access.agent_user(agent)], [
             _writes(f"agent.{agent}.says", _publishes(run, agent)),

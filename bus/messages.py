@@ -31,6 +31,7 @@ import msgspec
 
 from bus import keys
 from bus.channel import Link
+from bus.tls import Identity
 
 ProcessKind = Literal["world", "beacon", "robot", "launcher", "recorder"]
 
@@ -392,10 +393,11 @@ class Credentials(msgspec.Struct, frozen=True):
 
 
 class AssignRouter(msgspec.Struct, frozen=True):
-    """``swarm-hosts/<host>/assign``: run ``run``'s router for this host, linked to the
-    launcher's at ``launcher`` as ``router`` (``credentials``), enforcing ``access``
-    (:meth:`bus.access.Access.router_settings`; None: none), and the run's scenario (canonical
-    TOML, validated again where it lands: never a pickle over the network)."""
+    """``swarm-hosts/<host>/assign``: run ``run``'s router for this host, linked to the router
+    at ``launcher`` (the launcher's, or another host's: the run's topology) and ``also``, as
+    ``router`` (``credentials``), enforcing ``access`` (:meth:`bus.access.Access.router_settings`;
+    None: none), and the run's scenario (canonical TOML, validated again where it lands: never a
+    pickle over the network)."""
 
     run: str
     router: str
@@ -403,6 +405,8 @@ class AssignRouter(msgspec.Struct, frozen=True):
     credentials: Credentials
     scenario: str
     access: dict[str, Any] | None = None
+    also: list[str] = []
+    tls: Identity | None = None  # the router's certificate: its links to the others are mutual TLS
 
 
 class StartAgents(msgspec.Struct, frozen=True):
@@ -421,7 +425,7 @@ class Release(msgspec.Struct, frozen=True):
 
 class HostReply(msgspec.Struct, frozen=True):
     """A worker's reply to ``assign``, ``start`` and ``release``: ``ok``, else ``error`` says why;
-    ``router`` is the endpoint of the run's router here (after ``assign``)."""
+    ``router`` is the endpoint the other routers link to the run's router here at (after ``assign``)."""
 
     ok: bool
     error: str = ""

@@ -21,6 +21,7 @@ import zenoh
 
 from bus import codec, keys
 from bus.access import Link, dictionary_file, endpoint_of
+from bus.tls import Identity, zenoh_settings
 from bus.transport import T, decode_counted
 
 #: Wall ms a client keeps trying to reach its router (it may still be coming up).
@@ -44,9 +45,10 @@ def endpoint(port: int) -> str:
 
 
 def config(*, mode: str, listen: str | Sequence[str] | None = None, connect: str | Link | None = None,
-           access: dict | None = None) -> zenoh.Config:
+           access: dict | None = None, also_connect: Sequence[str] = (), tls: Identity | None = None) -> zenoh.Config:
     """A Zenoh config: ``mode`` ``"router"`` or ``"client"``, scouting off, explicit endpoints
-    (``listen``: one or several).
+    (``listen``: one or several; ``also_connect``: more endpoints to connect to, as the same user).
+    ``tls``: the certificate its ``tls/`` links present and require (:mod:`bus.tls`).
 
     ``connect`` as a :class:`bus.access.Link` also authenticates as its user; ``access`` (a
     router's: :meth:`bus.access.Access.router_settings` with its ``dictionary`` already a file
@@ -72,7 +74,7 @@ def config(*, mode: str, listen: str | Sequence[str] | None = None, connect: str
     else:
         conf.insert_json5("listen/endpoints", "[]")
     if connect is not None:
-        conf.insert_json5("connect/endpoints", json.dumps([endpoint_of(connect)]))
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint_of(connect), *also_connect]))
         # Keep trying while the router comes up instead of failing at once.
         conf.insert_json5("connect/timeout_ms", str(CONNECT_TIMEOUT_MS))
         if isinstance(connect, Link) and connect.user:
@@ -83,6 +85,9 @@ def config(*, mode: str, listen: str | Sequence[str] | None = None, connect: str
         conf.insert_json5("access_control", json.dumps(access["acl"]))
         if access.get("zid"):
             conf.insert_json5("id", json.dumps(access["zid"]))
+    if tls is not None:
+        for name, value in zenoh_settings(tls).items():
+            conf.insert_json5(f"transport/link/tls/{name}", json.dumps(value))
     if mode == "router":
         # A run may start hundreds of clients in a burst.
         conf.insert_json5("transport/unicast/accept_pending", "1000")
@@ -90,40 +95,46 @@ def config(*, mode: str, listen: str | Sequence[str] | None = None, connect: str
     return conf
 
 
-def open_router(listen: str | Sequence[str], connect: str | Link | None = None, access: dict | None = None) -> zenoh.Session:
-    """Open a router session listening on ``listen``; with ``access`` (a run's
-    :meth:`bus.access.Access.router_settings`) it authenticates every client and enforces the ACL.
-    The dictionary is on disk only while the router opens."""
+def open_router(listen: str | Sequence[str], connect: str | Link | None = None, access: dict | None = None,
+                also_connect: Sequence[str] = (), tls: Identity | None = None) -> zenoh.Session:
+    """Open a router session listening on ``listen``, linked to ``connect`` and ``also_connect``;
+    with ``access`` (a run's :meth:`bus.access.Access.router_settings`) it authenticates every
+    client and enforces the ACL. The dictionary is on disk only while the router opens.
+    ``tls``: its certificate for ``tls/`` links (:func:`config`)."""
     if access is None:
-        return zenoh.open(config(mode="router", listen=listen, connect=connect))
+        return zenoh.open(config(mode="router", listen=listen, connect=connect, also_connect=also_connect, tls=tls))
     with dictionary_file(access["dictionary"]) as path:
-        return zenoh.open(config(mode="router", listen=listen, connect=connect, access={**access, "dictionary": path}))
+        return zenoh.open(config(mode="router", listen=listen, connect=connect, access={**access, "dictionary": path},
+                                 also_connect=also_connect, tls=tls))
 
 
 @contextlib.contextmanager
 def router(port: int | None = None, connect: str | Link | None = None, access: dict | None = None,
-           also: Sequence[str] = ()) -> Iterator[str]:
+           also: Sequence[str] = (), tls: Identity | None = None) -> Iterator[str]:
     """Run a Zenoh router on 127.0.0.1 for the duration of the block; yields its endpoint.
 
     ``connect``: another router's endpoint to link to (Zenoh then routes between the two);
-    ``access``: see :func:`open_router`; ``also``: more endpoints to listen on (an address other
-    hosts reach, :mod:`launcher.netns`).
+    ``access``, ``tls``: see :func:`open_router`; ``also``: more endpoints to listen on (an
+    address other hosts reach, :mod:`launcher.netns`).
     """
     where = endpoint(port if port is not None else free_port())
-    session = open_router([where, *also], connect, access)
+    session = open_router([where, *also], connect, access, tls=tls)
     try:
         yield where
     finally:
         session.close()
 
 
-def serve_router(listen: str, connect: str | Link, run: str, process: str, access: dict | None = None) -> None:
-    """Body of a router process: listen on ``listen``, link to the router at ``connect``, declare
-    ``swarm/<run>/alive/<process>`` once linked (the launcher waits for it), run until SIGTERM."""
+def serve_router(listen: str | Sequence[str], connect: str | Link, run: str, process: str, access: dict | None = None,
+                 also_connect: Sequence[str] = (), tls: Identity | None = None) -> None:
+    """Body of a router process: listen on ``listen``, link to the router at ``connect`` (and
+    ``also_connect``; over TLS with ``tls``), declare ``swarm/<run>/alive/<process>`` once linked
+    (the launcher waits for it), run until SIGTERM."""
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    # Not the main router: it knows the main one by its id, it does not take that id.
-    session = open_router(listen, connect, None if access is None else {**access, "zid": None})
+    # Not the main router: it takes its own id of the run's (the routers linked to it know it by that).
+    session = open_router(listen, connect, None if access is None else {**access, "zid": access.get("zids", {}).get(process)},
+                          also_connect, tls)
     try:
         token = session.liveliness().declare_token(keys.key(run, keys.ALIVE, process))
         while not stop.wait(0.5):

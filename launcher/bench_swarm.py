@@ -14,6 +14,7 @@ import math
 import os
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -123,7 +124,8 @@ class SteadyWindow:
 
 
 def run(quick: bool = False, agents: int = 100, routers: int | None = None, inproc: bool = False,
-        duration: float | None = None, access: bool = True, hosts: int | None = None) -> dict[str, Any]:
+        duration: float | None = None, access: bool = True, hosts: int | None = None,
+        topologies: Sequence[str] = ("star",), tls: bool = False) -> dict[str, Any]:
     """Run the swarm benchmark; ``quick``: 12 agents, 2 simulated seconds, short recorder check.
 
     ``routers``: Zenoh routers for the run (``runner.execute``'s default when None). ``inproc``:
@@ -132,7 +134,10 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
     (default 30, 2 with ``quick``). ``access``: then run it once more with the router's
     authentication and ACL off (:mod:`bus.access`), to set the cost of access control beside it.
     ``hosts``: then run it once more across that many hosts, network namespaces on this machine
-    (:mod:`launcher.netns`, root), and report its RTF, start-up and whether its digest is the same."""
+    (:mod:`launcher.netns`, root), once per router topology in ``topologies``
+    (:data:`launcher.runner.TOPOLOGIES`), and report each one's RTF, the CPU of its routers per
+    tick, its start-up and whether its digest is the same; ``tls``: each once more with the
+    routers' links over mutual TLS (:mod:`bus.tls`)."""
     from launcher import netns, runner
     from launcher.errors import UsageError
 
@@ -197,18 +202,23 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
         if hosts is not None:
             from recordings.digest import digest
 
-            with netns.Testbed(hosts) as bed, run_progress(s.dt, f"bench swarm: {result['agents']} agent processes on {hosts} hosts") as shown:
-                spread = SteadyWindow(s)
+            result["hosts"] = []
+            for topology, secured in [(t, over) for t in topologies for over in ((False, True) if tls else (False,))]:
+                with netns.Testbed(hosts) as bed, run_progress(
+                        s.dt, f"bench swarm: {result['agents']} agent processes on {hosts} hosts, {topology}"
+                        + (", TLS" if secured else "")) as shown:
+                    spread = SteadyWindow(s)
 
-                def spread_progress(tick: int, last: int) -> None:
-                    spread.tick(tick, last)
-                    shown(tick, last)
+                    def spread_progress(tick: int, last: int) -> None:
+                        spread.tick(tick, last)
+                        shown(tick, last)
 
-                across = runner.execute(s, Path(tmp) / "hosts.mcap", hosts=bed.hosts, progress=spread_progress,
-                                        on_started=lambda pids: setattr(spread, "pids", pids), on_phase=shown.phase)
-            result["hosts"] = {"hosts": hosts, "rtf": across.rtf, "wall_s": across.wall_s, "alive_s": across.alive_s,
-                               "stopped": across.stopped, "dropped": [f"{a}: {why}" for a, why in across.dropped],
-                               "steady": spread.result(), "same_digest": digest(Path(tmp) / "hosts.mcap") == digest(out)}
+                    across = runner.execute(s, Path(tmp) / "hosts.mcap", hosts=bed.hosts, progress=spread_progress, topology=topology, tls=secured,
+                                            on_started=lambda pids: setattr(spread, "pids", pids), on_phase=shown.phase)
+                result["hosts"].append({
+                    "hosts": hosts, "topology": topology, "tls": secured, "rtf": across.rtf, "wall_s": across.wall_s, "alive_s": across.alive_s,
+                    "stopped": across.stopped, "dropped": [f"{a}: {why}" for a, why in across.dropped],
+                    "steady": spread.result(), "same_digest": digest(Path(tmp) / "hosts.mcap") == digest(out)})
         if inproc:
             from recordings.digest import digest
 
@@ -267,14 +277,16 @@ def format_table(result: dict[str, Any]) -> str:
     if isinstance(opened, dict):
         rows.append(("without authentication and ACL: real-time factor",
                      f"{fmt(opened.get('rtf'))}   (with them {fmt(result.get('access_rtf_ratio'))}x that, target >= 0.95)"))
-    spread = result.get("hosts")
-    if isinstance(spread, dict):
+    for spread in result.get("hosts") or []:
         steady = spread.get("steady") or {}
-        rows.append((f"across {spread['hosts']} hosts (namespaces): real-time factor",
+        where = f"across {spread['hosts']} hosts, {spread['topology']}" + (", TLS" if spread.get("tls") else "")
+        routers_ms = (steady.get("cpu_ms_per_tick") or {}).get("routers")
+        rows.append((f"{where} (namespaces): real-time factor",
                      f"{fmt(spread.get('rtf'))}   (second half {fmt(steady.get('rtf'))}; one host {fmt(result.get('rtf'))})"))
-        rows.append((f"across {spread['hosts']} hosts: all alive (s) / run ended", f"{fmt(spread.get('alive_s'))} / {spread.get('stopped')}, "
+        rows.append((f"{where}: extra routers' CPU ms per tick (second half)", fmt(routers_ms)))
+        rows.append((f"{where}: all alive (s) / run ended", f"{fmt(spread.get('alive_s'))} / {spread.get('stopped')}, "
                      f"{len(spread.get('dropped', []))} agents dropped"))
-        rows.append((f"across {spread['hosts']} hosts: same digest as on one host", str(spread.get("same_digest"))))
+        rows.append((f"{where}: same digest as on one host", str(spread.get("same_digest"))))
     one = result.get("inproc")
     if isinstance(one, dict):
         rows.append(("in one process: real-time factor", f"{fmt(one.get('rtf'))}   ({fmt(one.get('rtf', 0) / result['rtf'] if result.get('rtf') else None)}x the processes')"))

@@ -80,13 +80,16 @@ class Worker:
         data, sha256 = stored.encode(s)
         path = write_private(run_file(a.run, f".{self.name}.scenario.pickle"), data)
         where = f"tcp/{self.address}:{free_port(self.address)}"
+        # Over TLS the other routers link on a port of its own; this host's agents stay on TCP.
+        linked = f"tls/{self.address}:{free_port(self.address)}" if a.tls is not None else where
         with self.lock:
             if a.run in self.runs:
                 return HostReply(ok=False, error=f"run {a.run} is already assigned to host {self.name}")
             self.runs[a.run] = {"router": where, "stored": stored.Stored(str(path), sha256), "processes": []}
-        self._start(a.run, a.router, "bus.session.serve_router", listen=where, run=a.run, process=a.router, access=a.access,
+        self._start(a.run, a.router, "bus.session.serve_router", listen=[where, linked] if a.tls else where, run=a.run,
+                    process=a.router, access=a.access, also_connect=list(a.also), tls=a.tls,
                     connect=Link(a.launcher, a.credentials.user, a.credentials.password) if a.credentials.user else a.launcher)
-        return HostReply(ok=True, router=where)
+        return HostReply(ok=True, router=linked)
 
     def start(self, request: StartAgents) -> HostReply:
         """Start ``request``'s agents on this host's router of their run."""

@@ -26,6 +26,8 @@ import msgspec
 _CLONE_NEWNET = 0x40000000
 #: The port every host's router listens on inside its own namespace (nothing else is there).
 HOST_ROUTER_PORT = 7447
+#: The port a host's router links to the other routers on when the links are TLS (its agents stay on TCP).
+HOST_TLS_PORT = 7448
 
 
 class Host(msgspec.Struct, frozen=True):

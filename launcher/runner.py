@@ -29,11 +29,12 @@ import msgspec
 
 from bus import keys, messages
 from bus.messages import AssignRouter, Release, StartAgents
+from bus.tls import Authority
 from agents import scenario as scn
 from agents.scenario import stored
 from launcher.faults import HangSchedule, expected_crashes, parented
 from launcher.host import Mesh, MeshError, address_towards, credentials, free_port as host_free_port
-from launcher.netns import HOST_ROUTER_PORT, Host
+from launcher.netns import HOST_ROUTER_PORT, HOST_TLS_PORT, Host
 
 #: Agents connecting at once (started, liveliness token not yet seen): the router's accept
 #: queue overflows when hundreds connect in one burst.
@@ -146,13 +147,13 @@ def _recorder_target() -> str | None:
 
 
 @contextlib.contextmanager
-def _router(connect: str | None, settings: dict | None, also: Sequence[str] = ()) -> Iterator[str]:
+def _router(connect: str | None, settings: dict | None, also: Sequence[str] = (), tls: Any = None) -> Iterator[str]:
     from bus import session
 
     if connect is not None:
         yield connect
     else:
-        with session.router(access=settings, also=also) as endpoint:
+        with session.router(access=settings, also=also, tls=tls) as endpoint:
             yield endpoint
 
 
@@ -172,6 +173,20 @@ def key_space_in_use(zs: Any, run: str) -> list[str]:
     return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
 
 
+#: How a run's routers are linked, router ``k`` (1..) to: the launcher's (``star``), router
+#: ``k - 1`` (``line``: a chain, each host's traffic relayed by the hosts before it), or every
+#: router before it (``mesh``: peer-to-peer, Zenoh routes over the shortest link).
+TOPOLOGIES = ("star", "line", "mesh")
+
+
+def uplinks(topology: str, earlier: Sequence[str]) -> list[str]:
+    """The endpoints the next router links to, ``earlier[j]`` being router ``j``'s (0: the
+    launcher's) as the other hosts reach it; the first is its ``connect``."""
+    if topology not in TOPOLOGIES:
+        raise ValueError(f"topology: {topology!r} is not one of {', '.join(TOPOLOGIES)}")
+    return [earlier[0]] if topology == "star" else [earlier[-1]] if topology == "line" else list(earlier)
+
+
 def placement(ids: Sequence[str], n_hosts: int, here: frozenset[str] | set[str] = frozenset()) -> dict[str, int]:
     """Agent id -> the index of the host it runs on: agent ``i`` on host ``i % n_hosts``, except
     the agents in ``here``, which run on host 0 (the launcher's)."""
@@ -179,9 +194,10 @@ def placement(ids: Sequence[str], n_hosts: int, here: frozenset[str] | set[str] 
 
 
 def metadata(s: scn.Scenario, run: str, hosts: Sequence[Host] | None = None,
-             here: frozenset[str] | set[str] = frozenset()) -> dict[str, str]:
+             here: frozenset[str] | set[str] = frozenset(), topology: str | None = None, tls: bool = False) -> dict[str, str]:
     """The run's ``run`` metadata record: scenario facts, run id, package versions; across
-    ``hosts``, which agents each runs (JSON: host name -> agent ids, :func:`placement`)."""
+    ``hosts``, which agents each runs (JSON: host name -> agent ids, :func:`placement`); with
+    several routers, how they link (``topology``, and ``tls`` ``"mutual"`` over TLS)."""
     import json
     from importlib import metadata as dist_metadata
 
@@ -190,6 +206,10 @@ def metadata(s: scn.Scenario, run: str, hosts: Sequence[Host] | None = None,
     if hosts:
         on = placement(scn.agent_ids(s), len(hosts), here)
         meta["hosts"] = json.dumps({host.name: [a for a, k_a in on.items() if k_a == k] for k, host in enumerate(hosts)})
+    if topology is not None:
+        meta["topology"] = topology
+    if tls:
+        meta["tls"] = "mutual"
     for dist in ("beaconswarm", "eclipse-zenoh", "numpy", "msgspec", "mcap"):
         with contextlib.suppress(dist_metadata.PackageNotFoundError):
             meta[f"version.{dist}"] = dist_metadata.version(dist)
@@ -241,6 +261,8 @@ def execute(
     hosts: Sequence[Host] | None = None,
     mesh: str | None = None,
     workers: int | str | None = None,
+    topology: str = "star",
+    tls: bool = False,
 ) -> RunResult:
     """Run scenario ``s`` to completion (or until SIGINT/SIGTERM), recording to ``out``.
 
@@ -262,6 +284,9 @@ def execute(
     each running its share of the agents (agent ``i`` on host ``i % (workers + 1)``, host 0
     this one; agents that join or restart at run time run here) on a router of the run it
     starts, linked to this one's. Recorded like ``hosts``.
+    ``topology``: how the extra routers link (:data:`TOPOLOGIES`; recorded as ``topology``).
+    ``tls``: the links between routers are mutual TLS with certificates of an authority made for
+    this run (:mod:`bus.tls`; recorded as ``tls``); agents still reach their own router over TCP.
     ``live``: serve the run to Foxglove on this port of 127.0.0.1 (:mod:`recordings.live`; 0 picks
     a free one) as the run's observer; it enters no computation and publishes nothing.
     Raises :class:`launcher.errors.UsageError` if the run's key space is already in use there.
@@ -275,6 +300,7 @@ def execute(
         raise ValueError("hosts: a run across hosts needs the launcher's own router and host 0 to be the launcher's")
     if (mesh is None) != (workers is None) or (mesh is not None and (connect is not None or hosts is not None)):
         raise ValueError("mesh and workers go together, and neither with connect or hosts")
+    uplinks(topology, ["launcher"])  # a bad topology is refused before anything starts
     s = scn.with_behaviours(s)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -307,6 +333,8 @@ def execute(
     n_routers = len(hosts) if hosts else 1 if connect is not None else (routers if routers is not None else DEFAULT_ROUTERS)
     if n_routers < 1:
         raise ValueError(f"routers: {n_routers} is not a positive count")
+    if tls and n_routers < 2:
+        raise ValueError("tls: it secures the links between a run's routers, and this run has one router")
     extra = [f"router{k}" for k in range(1, n_routers)]
     # A worker's agents are not this launcher's children: the ones a process fault signals run here.
     here = parented(s) if mesh is not None else set()
@@ -335,8 +363,11 @@ def execute(
     with contextlib.ExitStack() as stack:
         signals = stack.enter_context(_Signals())
         # Across hosts the launcher's router also listens where the other hosts reach it.
-        bridge = f"tcp/{hosts[0].address}:{host_free_port(hosts[0].address)}" if hosts else None
-        endpoint = stack.enter_context(_router(connect, settings, [bridge] if bridge else []))
+        authority = Authority(run) if tls else None
+        here_at = hosts[0].address if hosts else "127.0.0.1"
+        bridge = (f"{'tls' if tls else 'tcp'}/{here_at}:{host_free_port(here_at)}" if hosts or tls else None)
+        endpoint = stack.enter_context(_router(connect, settings, [bridge] if bridge else [],
+                                               authority.issue("launcher", [here_at]) if authority else None))
         meshed = Mesh(stack.enter_context(session.client(mesh)), mesh) if mesh is not None else None
         if meshed is not None:
             stack.enter_context(meshed.running(run))
@@ -423,22 +454,33 @@ def execute(
                              s=shared, agent=join.id, join=join)
 
         try:
-            # More routers, each linked to the launcher's; agent i connects to endpoints[i % n]
+            # More routers, linked as the topology says; an agent connects to its host's router
             # (across hosts: each in its host's namespace, listening on its host's address).
             endpoints = [endpoint]
+            reached = [bridge or endpoint]  # each router's endpoint as the other hosts reach it
             remote: dict[str, list[str]] = {}  # worker -> its agents (a mesh run)
             for k, name in enumerate(extra, start=1):
+                up, *also = uplinks(topology, reached)
                 if meshed is not None:  # the worker of host k starts the run's router there
                     toml = scn.to_toml_bytes(s).decode()
-                    meshed.ask(offered[k - 1].host, "assign", AssignRouter(
-                        run=run, router=name, launcher=bridge, credentials=credentials(link(bridge, name)), scenario=toml, access=settings))
+                    at = offered[k - 1].address
+                    given = meshed.ask(offered[k - 1].host, "assign", AssignRouter(
+                        run=run, router=name, launcher=up, credentials=credentials(link(up, name)), scenario=toml,
+                        access=settings, also=also, tls=authority.issue(name, [at]) if authority else None))
                     remote[offered[k - 1].host] = [a for a in agents if on_host[a] == k]
+                    reached.append(given.router)
                     continue
                 host = hosts[k] if hosts else None
-                where = f"tcp/{host.address}:{HOST_ROUTER_PORT}" if host else session.endpoint(session.free_port())
-                supervisor.start(name, "bus.session.serve_router", netns=host.netns if host else None, listen=where,
-                                 connect=link(bridge or endpoint, name), run=run, process=name, access=settings)
+                at = host.address if host else "127.0.0.1"
+                where = f"tcp/{at}:{HOST_ROUTER_PORT}" if host else session.endpoint(session.free_port())
+                # Over TLS the routers link on a port of their own; the host's agents stay on TCP.
+                linked = f"tls/{at}:{HOST_TLS_PORT if host else session.free_port()}" if authority else where
+                supervisor.start(name, "bus.session.serve_router", netns=host.netns if host else None,
+                                 listen=[where, linked] if authority else where, connect=link(up, name), run=run,
+                                 process=name, access=settings, also_connect=also,
+                                 tls=authority.issue(name, [at]) if authority else None)
                 endpoints.append(where)
+                reached.append(linked)
                 netns_of[where] = host.netns if host else None
             if await_alive(extra):
                 raise RuntimeError(f"routers did not come up: {', '.join(await_alive(extra, 0.0))}")
@@ -452,7 +494,7 @@ def execute(
                     connect=link(endpoint, acl.RECORDER),
                     run=run,
                     path=out,
-                    metadata=metadata(s, run, hosts, here),
+                    metadata=metadata(s, run, hosts, here, topology if n_routers > 1 else None, tls),
                     attachments=scn.attachments(s),
                 )
                 if await_alive(["recorder"]):

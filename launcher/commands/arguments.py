@@ -85,6 +85,20 @@ def host_count(text: str) -> int | str:
     return value
 
 
+def topology(text: str) -> str:
+    """A router topology (:data:`launcher.runner.TOPOLOGIES`)."""
+    from launcher.runner import TOPOLOGIES
+
+    if text not in TOPOLOGIES:
+        raise argparse.ArgumentTypeError(f"expected one of {', '.join(TOPOLOGIES)}, got {text!r}")
+    return text
+
+
+def topologies(text: str) -> list[str]:
+    """A comma-separated list of router topologies."""
+    return [topology(name.strip()) for name in text.split(",")]
+
+
 def reachable(text: str, timeout: float = 2.0) -> str | None:
     """Why nothing accepts a TCP connection at endpoint ``text`` (None if something does, or the
     protocol is not TCP-based): a dead ``--connect`` is refused at once, not after Zenoh's timeout."""

@@ -10,7 +10,7 @@ import argparse
 import importlib
 import json
 
-from launcher.commands.arguments import positive_float, positive_int
+from launcher.commands.arguments import positive_float, positive_int, topologies
 
 BENCHES = {
     "localization": "agents.localization.bench",
@@ -41,6 +41,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             sub.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default: 30; 2 with --quick)")
             sub.add_argument("--hosts", type=positive_int, default=None,
                              help="also run it across N hosts made of network namespaces on this machine (root): side by side")
+            sub.add_argument("--topology", type=topologies, default=["star"], metavar="T[,T...]",
+                             help="with --hosts: how the hosts' routers link, one run across hosts each (star, line, mesh; default star)")
+            sub.add_argument("--tls", action="store_true",
+                             help="with --hosts: each run across hosts once more with the routers' links over mutual TLS, side by side")
             sub.add_argument("--no-open-run", dest="access", action="store_false",
                              help="skip the second run without authentication and ACL (their cost, side by side)")
         sub.set_defaults(func=_run)
@@ -50,7 +54,8 @@ def _run(args: argparse.Namespace) -> int:
     module = importlib.import_module(BENCHES[args.bench])
     options = {"quick": args.quick}
     if args.bench == "swarm":
-        options.update(agents=args.agents, inproc=args.inproc, duration=args.duration, access=args.access, hosts=args.hosts)
+        options.update(agents=args.agents, inproc=args.inproc, duration=args.duration, access=args.access, hosts=args.hosts,
+                       topologies=args.topology, tls=args.tls)
     elif args.bench == "floor":
         options.update(agents=args.agents, active=args.active)
     result = module.run(**options)

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from launcher.commands.arguments import bindable, endpoint, host_count, port, positive_float, reachable, seed
+from launcher.commands.arguments import bindable, endpoint, host_count, port, positive_float, reachable, seed, topology
 from launcher.errors import UsageError
 from launcher.progress import TickProgress
 
@@ -33,6 +33,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="run across hosts: this one and N (or all) `swarm host` workers on the mesh router --mesh")
     parser.add_argument("--mesh", type=endpoint, default=None, metavar="ENDPOINT",
                         help="the mesh router the workers of --hosts are on (e.g. tcp/10.0.0.2:7446)")
+    parser.add_argument("--topology", type=topology, default="star", metavar="star|line|mesh",
+                        help="with --hosts: how the hosts' routers link (star: each to this one's; line: each to the one before; mesh: each to all)")
+    parser.add_argument("--tls", action="store_true",
+                        help="with --hosts: link the hosts' routers by mutual TLS, certificates of an authority made for this run")
     parser.add_argument("--inproc", action="store_true", help="run every agent inside this one process (same recording digest, no Zenoh)")
     parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
                         help="a scripted fault, KIND[:AGENT]@AT[,KEY=VALUE...] (e.g. kill:b2@5, hang:r1@3,wall=2; "
@@ -112,6 +116,10 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
         raise UsageError("--hosts and --mesh go together: the workers to run on, and the mesh router they are on")
     if args.hosts is not None and (args.connect is not None or args.inproc):
         raise UsageError("--hosts: not with --connect or --inproc (a run across hosts has its own routers)")
+    if args.topology != "star" and args.hosts is None:
+        raise UsageError("--topology: only with --hosts (a run on one host has one router)")
+    if args.tls and args.hosts is None:
+        raise UsageError("--tls: only with --hosts (it secures the links between the hosts' routers)")
     if args.mesh is not None and (why := reachable(args.mesh)) is not None:
         raise UsageError(f"--mesh: no router accepts connections at {args.mesh} ({why})")
     shown = TickProgress(s.dt)
@@ -124,7 +132,7 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
             result = execute_inproc(s, out, realtime=args.realtime, progress=shown)
         else:
             result = runner.execute(s, out, realtime=args.realtime, connect=args.connect, progress=shown, live=args.live,
-                                    on_phase=shown.phase, mesh=args.mesh, workers=args.hosts)
+                                    on_phase=shown.phase, mesh=args.mesh, workers=args.hosts, topology=args.topology, tls=args.tls)
     except RuntimeError as exc:
         shown.close()
         print(f"swarm: error: {exc}", file=sys.stderr)

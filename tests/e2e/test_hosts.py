@@ -129,3 +129,35 @@ def _zombie(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] == "Z"
     except OSError:
         return True
+
+
+def _peers(ns: str) -> set[str]:
+    """The remote ``address:port`` of every established TCP connection in namespace ``ns``."""
+    listed = subprocess.run(["ip", "netns", "exec", ns, "ss", "-tnH", "state", "established"],
+                            capture_output=True, text=True, check=True).stdout
+    return {line.split()[-1] for line in listed.splitlines() if line.strip()}
+
+
+@pytest.mark.parametrize("topology, tls", [("line", False), ("mesh", False), ("line", True)])
+def test_the_routers_link_as_the_topology_says_and_the_digest_stays(tmp_path, bed, topology, tls):
+    s = bench_swarm.swarm_scenario(12, 3.0)
+    runner.execute(s, tmp_path / "one.mcap")
+    seen: dict[int, set[str]] = {}
+
+    def progress(tick: int, last: int) -> None:
+        if tick == 10:
+            seen.update({k: _peers(bed.hosts[k].netns) for k in (1, 2)})
+
+    result = runner.execute(s, tmp_path / "t.mcap", hosts=bed.hosts, topology=topology, tls=tls, progress=progress)
+    assert result.stopped == "completed" and not result.dropped
+    assert digest(tmp_path / "one.mcap") == digest(tmp_path / "t.mcap")
+    meta = reader.metadata(tmp_path / "t.mcap")["run"]
+    assert meta["topology"] == topology and meta.get("tls") == ("mutual" if tls else None)
+    address = [h.address for h in bed.hosts]
+    linked = {k: {a for a in address if any(p.startswith(a + ":") for p in seen[k])} for k in (1, 2)}
+    assert address[0] in linked[1]  # router 1 links to the launcher's in every topology
+    # Host 2's router: to host 1's only on a line, to both in a mesh (its agents stay on its own);
+    # over TLS on the port the routers link on, never on its agents' TCP one.
+    linked_at = {f"{address[1]}:{port}" for port in (netns.HOST_ROUTER_PORT, netns.HOST_TLS_PORT)} & seen[2]
+    assert linked_at == {f"{address[1]}:{netns.HOST_TLS_PORT if tls else netns.HOST_ROUTER_PORT}"}
+    assert (address[0] in linked[2]) == (topology == "mesh")

@@ -106,14 +106,14 @@ class _Census(threading.Thread):
             time.sleep(0.05)
 
 
-@pytest.mark.parametrize("name", ["bench", "deploy"])
-def test_a_run_on_two_workers_records_the_same_digest_as_on_one_host(tmp_path, workers, name):
+@pytest.mark.parametrize("name, topology, tls", [("bench", "star", False), ("deploy", "star", False), ("bench", "line", True)])
+def test_a_run_on_two_workers_records_the_same_digest_as_on_one_host(tmp_path, workers, name, topology, tls):
     s = bench_swarm.swarm_scenario(12, 1.0) if name == "bench" else scenarios.example("deploy")
     one = runner.execute(s, tmp_path / "one.mcap")
     idle = {k: workers.pids(k) for k in (1, 2)}  # a worker and its forkserver
     census = _Census(workers)
     census.start()
-    meshed = runner.execute(s, tmp_path / "mesh.mcap", mesh=workers.mesh, workers=2)
+    meshed = runner.execute(s, tmp_path / "mesh.mcap", mesh=workers.mesh, workers=2, topology=topology, tls=tls)
     census.done.set()
     census.join()
     assert one.stopped == meshed.stopped == "completed" and not meshed.failures and meshed.dropped == one.dropped
@@ -123,6 +123,8 @@ def test_a_run_on_two_workers_records_the_same_digest_as_on_one_host(tmp_path, w
     assigned = json.loads(reader.metadata(tmp_path / "mesh.mcap")["run"]["hosts"])
     ids = scn.agent_ids(s)
     assert list(assigned) == ["launcher", "host1", "host2"]
+    meta = reader.metadata(tmp_path / "mesh.mcap")["run"]
+    assert meta["topology"] == topology and meta.get("tls") == ("mutual" if tls else None)
     assert assigned == {h: ids[k::3] for k, h in enumerate(assigned)}  # agent i on host i % 3
     # The launcher's children are its own share (and any beacon deployed at run time), no other.
     local = {a for a in meshed.pids if a in ids}

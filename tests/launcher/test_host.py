@@ -57,6 +57,15 @@ def test_agent_i_runs_on_host_i_mod_n_and_the_agents_a_process_fault_signals_on_
     assert parented(s) == {"b1", "b2"}  # blind acts on the agent's senses, not its process
 
 
+def test_a_router_links_to_the_launchers_to_the_one_before_or_to_all_before_it():
+    earlier = ["r0", "r1", "r2"]
+    assert runner.uplinks("star", earlier) == ["r0"]
+    assert runner.uplinks("line", earlier) == ["r2"]
+    assert runner.uplinks("mesh", earlier) == ["r0", "r1", "r2"]
+    with pytest.raises(ValueError, match="topology: 'ring' is not one of star, line, mesh"):
+        runner.uplinks("ring", earlier)
+
+
 def test_host_keys_are_outside_every_run_and_checked():
     assert keys.host("h1") == "swarm-hosts/h1" and keys.host("h1", "start") == "swarm-hosts/h1/start"
     assert keys.run_on_mesh("r1") == "swarm-runs/r1"
@@ -110,6 +119,12 @@ def test_the_cli_refuses_too_few_workers_and_half_a_mesh_request(tmp_path, worke
     assert bad.returncode == 2 and "expected auto or a positive count of hosts, got '0'" in bad.stderr
     both = swarm("run", str(path), "--hosts", "1", "--mesh", mesh, "--inproc")
     assert both.returncode == 2 and "not with --connect or --inproc" in both.stderr
+    alone = swarm("run", str(path), "--topology", "line")
+    assert alone.returncode == 2 and "--topology: only with --hosts" in alone.stderr
+    lone = swarm("run", str(path), "--tls")
+    assert lone.returncode == 2 and "--tls: only with --hosts" in lone.stderr
+    ring = swarm("run", str(path), "--hosts", "1", "--mesh", mesh, "--topology", "ring")
+    assert ring.returncode == 2 and "expected one of star, line, mesh, got 'ring'" in ring.stderr
 
 
 def test_swarm_host_refuses_a_bad_name_and_a_dead_mesh():

@@ -40,4 +40,8 @@ def test_a_run_across_hosts_is_refused_before_anything_starts_unless_host_0_is_t
         runner.execute(s, tmp_path / "x.mcap", hosts=elsewhere)
     with pytest.raises(ValueError, match="hosts: a run across hosts needs"):
         runner.execute(s, tmp_path / "x.mcap", hosts=[netns.Host("host0", None, "10.1.2.1")], connect="tcp/127.0.0.1:1")
+    with pytest.raises(ValueError, match="tls: it secures the links between a run's routers, and this run has one router"):
+        runner.execute(s, tmp_path / "x.mcap", routers=1, tls=True)
+    with pytest.raises(ValueError, match="topology: 'ring' is not one of"):
+        runner.execute(s, tmp_path / "x.mcap", routers=2, topology="ring")
     assert not (tmp_path / "x.mcap").exists()
