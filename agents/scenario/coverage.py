@@ -13,7 +13,8 @@ import hashlib
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable
+from collections.abc import Sequence
+from typing import Any, Callable
 
 import numpy as np
 
@@ -172,20 +173,25 @@ def setup(s: Scenario) -> CoverageSetup:
 
 def obstacle_problems(s: Scenario) -> list[tuple[str, str]]:
     """``(dotted key, reason)`` for obstacles that are not simple polygons inside the mission."""
-    out: list[tuple[str, str]] = []
     if s.coverage is None:
-        return out
-    mission = np.asarray(s.mission, dtype=float)
-    for i, obstacle in enumerate(s.coverage.obstacles):
-        key = f"coverage.obstacles[{i}]"
+        return []
+    return polygons_inside_problems(np.asarray(s.mission, dtype=float), s.coverage.obstacles, "coverage.obstacles", "obstacle")
+
+
+def polygons_inside_problems(mission: np.ndarray, polygons: Sequence[Any], key: str, what: str) -> list[tuple[str, str]]:
+    """``(dotted key, reason)`` for each of ``polygons`` (listed at ``key``) that is not a simple
+    polygon with every vertex inside ``mission`` (K, 2)."""
+    out: list[tuple[str, str]] = []
+    for i, vertices in enumerate(polygons):
+        where = f"{key}[{i}]"
         try:
-            vertices = polygon.validate_polygon(np.asarray(obstacle, dtype=float).reshape(-1, 2), "obstacle")
+            checked = polygon.validate_polygon(np.asarray(vertices, dtype=float).reshape(-1, 2), what)
         except ValueError as exc:
-            out.append((key, str(exc)))
+            out.append((where, str(exc)))
             continue
-        outside = [j for j, v in enumerate(vertices) if not polygon.contains(mission, v)]
+        outside = [j for j, v in enumerate(checked) if not polygon.contains(mission, v)]
         if outside:
-            out.append((f"{key}[{outside[0]}]", f"{vertices[outside[0]].tolist()} is outside the mission polygon"))
+            out.append((f"{where}[{outside[0]}]", f"{checked[outside[0]].tolist()} is outside the mission polygon"))
     return out
 
 

@@ -471,7 +471,8 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
     mission = np.asarray(s.mission, dtype=float).reshape(-1, 2)
     mission_ok = True
     obstacles = s.coverage.obstacles if s.coverage is not None else ()
-    polygons = [("mission", s.mission)] + [(f"coverage.obstacles[{i}]", o) for i, o in enumerate(obstacles)]
+    polygons = ([("mission", s.mission)] + [(f"coverage.obstacles[{i}]", o) for i, o in enumerate(obstacles)]
+                + [(f"sensors.occluders[{i}]", o) for i, o in enumerate(s.sensors.occluders)])
     for where, vertices in polygons:
         far = next(((j, c, v) for j, point in enumerate(vertices) for c, v in enumerate(point) if abs(v) > MAX_COORDINATE), None)
         if far is not None:
@@ -480,8 +481,8 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
     n_vertices = sum(len(vertices) for _, vertices in polygons)
     if n_vertices > MAX_VERTICES:
         mission_ok = False
-        yield ("coverage.obstacles" if obstacles else "mission"), (
-            f"{n_vertices} polygon vertices (mission and obstacles together), more than {MAX_VERTICES}")
+        yield ("coverage.obstacles" if obstacles else "sensors.occluders" if s.sensors.occluders else "mission"), (
+            f"{n_vertices} polygon vertices (mission, obstacles and occluders together), more than {MAX_VERTICES}")
     if mission_ok:
         try:
             polygon.validate_polygon(mission, "polygon")
@@ -538,6 +539,10 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
 
     if s.coverage is not None:
         yield from _coverage_problems(s, mission if mission_ok else None)
+    if mission_ok and s.sensors.occluders:
+        from agents.scenario.coverage import polygons_inside_problems
+
+        yield from polygons_inside_problems(mission, s.sensors.occluders, "sensors.occluders", "occluder")
 
     for i, part in enumerate(s.radio.partitions):
         where = f"radio.partitions[{i}]"

@@ -269,11 +269,16 @@ class Robot(_Schema):
 
 
 class Sensors(_Schema):
-    """Bearing sensors of the robots: noise variance (rad^2), range (m), field of view (rad)."""
+    """Bearing sensors of the robots: noise variance (rad^2), range (m), field of view (rad), and
+    ``occluders``: polygons inside the mission that block the line of sight (walls, buildings; a
+    bearing is read only if its sight line does not pass through one's interior,
+    :mod:`agents.localization.occlusion`). The ``[coverage]`` obstacles block motion only: a wall
+    that blocks both is listed in both."""
 
     bearing_var: Variance = thesis.BEARING_VAR
     range: Positive = math.inf
     fov: Annotated[float, msgspec.Meta(gt=0.0, le=TAU)] = TAU
+    occluders: Annotated[tuple[Vertices, ...], msgspec.Meta(max_length=MAX_OBSTACLES)] = ()
 
 
 class NoLoss(_Schema, tag_field="model", tag="none"):

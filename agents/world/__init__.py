@@ -21,6 +21,7 @@ import numpy as np
 
 from agents import behaviours
 from agents import scenario as scn
+from agents.localization import occlusion
 from agents.world import bodies, sensors
 from agents.world.faults import WorldFaults
 from bus import channel, lockstep
@@ -57,6 +58,8 @@ class World:
         #: boundary of a ``[coverage]`` mission (the world's truth; never set without one).
         self.blocked = np.zeros(0, dtype=bool)
         self._space: Any = None  # the [coverage] mission space, built at the first move
+        #: The edges of ``sensors.occluders``, built once (None: nothing blocks a bearing).
+        self.occluders = occlusion.occluders(s.sensors.occluders) if s.sensors.occluders else None
         self.tick = 0
         for b in s.beacons:
             self.add(b, "beacon")

@@ -7,8 +7,8 @@ comes from the world's RNG in one fixed-shape draw per model and tick, in reader
 - ``odometry``: the executed ``(v, omega)`` of the last step + N(0, speed_noise),
   N(0, turn_noise) (the reader's ``Robot`` noises); none at an agent's first tick.
 - ``bearings``: the bearing (reader frame, counter-clockwise) to every beacon within
-  ``sensors.range`` and ``|bearing| <= sensors.fov / 2``, + N(0, sensors.bearing_var), sorted
-  by beacon id; a beacon does not see itself.
+  ``sensors.range`` and ``|bearing| <= sensors.fov / 2`` whose sight line no ``sensors.occluders``
+  polygon blocks, + N(0, sensors.bearing_var), sorted by beacon id; a beacon does not see itself.
 - ``pose``: the true pose (a perfect positioning sensor, for runs without localization error).
 - ``density``: with a ``[coverage]`` table, the event density R(x, t) (t = tick x dt) at the
   free grid cells within D + ``sensing_margin(grid)`` of the reader's TRUE position, exactly
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.localization import bearings_to, wrap_angle
+from agents.localization import bearings_to, occlusion, wrap_angle
 from bus.messages import Bearing
 
 
@@ -62,6 +62,8 @@ def read_bearings(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
     visible = (distances <= sensors.range) & (np.abs(true) <= sensors.fov / 2.0 + 1e-12)
     if n and m:
         visible &= np.asarray(readers)[:, None] != np.asarray(landmarks)[None, :]
+        if world.occluders is not None:  # the noise draw below keeps its shape: the stream is unchanged
+            visible &= occlusion.visible(poses[:, :2], marks, world.occluders)
     measured = wrap_angle(true + world.rng.standard_normal((n, m)) * math.sqrt(sensors.bearing_var))
     # The draw is in landmark order; the readings are reported in beacon-id order.
     order = np.array(sorted(range(m), key=lambda j: ids[j]), dtype=np.int64)
