@@ -57,7 +57,7 @@ by the acknowledged exchange of `consensus` over a link losing `cfg.loss` of the
 (Fig. 30), as `growth`'s Algorithms 4-5 do; the agreed point is their average.
 
 The strategy plugs into `growth.grow` like the others: `chooser(cfg, polygon, rng)` returns
-`choose(net, variance, points) -> growth.Step | None` (see `register`).
+`choose(net, variance, points) -> growth.Step | None`; it is `growth.STRATEGIES`' "equilateral".
 """
 
 from __future__ import annotations
@@ -324,14 +324,3 @@ def chooser(
 def _key(edge) -> tuple[int, int, int]:
     a, b, c = edge
     return (min(a, b), max(a, b), c)
-
-
-def register(strategies: tuple, choosers: dict) -> tuple[tuple, dict]:
-    """`growth`'s registry with this strategy added: `(strategies + (NAME,), choosers | {NAME:
-    chooser})`, new objects (the inputs are not changed). The one line at the end of growth.py:
-
-        from agents.deployment.equilateral import register as _eq; STRATEGIES, _CHOOSERS = _eq(STRATEGIES, _CHOOSERS)  # noqa: E402
-
-    (this module imports growth only inside `chooser`, so either import order works).
-    """
-    return (strategies if NAME in strategies else tuple(strategies) + (NAME,)), {**choosers, NAME: chooser}

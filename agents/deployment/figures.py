@@ -27,7 +27,10 @@ def _map(ax, points, variance, cfg, polygon):
 
 def variance_maps(path: Path, growths: dict, cfg, polygon) -> None:
     """Final variance map of every strategy with its beacons (Figs. 51, 55)."""
-    fig, axes = plt.subplots(2, 3, figsize=(13, 8.5), constrained_layout=True)
+    cols = -(-len(growths) // 2)
+    fig, axes = plt.subplots(2, cols, figsize=(4.4 * cols, 8.5), constrained_layout=True, squeeze=False)
+    for ax in axes.ravel()[len(growths):]:
+        ax.set_visible(False)
     for ax, (name, g) in zip(axes.ravel(), growths.items()):
         im = _map(ax, g.points, g.variance, cfg, polygon)
         b = g.network.positions

@@ -37,7 +37,7 @@ from agents.deployment.grid import triangle_grid
 from agents.deployment.network import Network
 from agents.deployment.quality import add_beacon_variance, placement_quality, point_variance
 
-STRATEGIES = ("triangle_grid", "random", "max", "grid", "algorithm4", "algorithm5")
+STRATEGIES = ("triangle_grid", "random", "max", "grid", "algorithm4", "algorithm5", "equilateral")
 
 
 @dataclass
@@ -296,6 +296,12 @@ def _next_design(net, variance, points, tasks, triangles, state, cfg, polygon, r
     return None
 
 
+def _equilateral(cfg: Config, polygon, rng):
+    from agents.deployment.equilateral import chooser  # it builds on this module's types
+
+    return chooser(cfg, polygon, rng)
+
+
 _CHOOSERS = {
     "triangle_grid": _triangle_grid,
     "random": _random,
@@ -303,4 +309,5 @@ _CHOOSERS = {
     "grid": _grid,
     "algorithm4": _self_configuring(4),
     "algorithm5": _self_configuring(5),
+    "equilateral": _equilateral,
 }

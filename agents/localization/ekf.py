@@ -89,10 +89,7 @@ class IntermittentEKF:
         if np.any(np.diag(q) < 0):
             raise ValueError("odometry_var: variances must be >= 0")
         self.odometry_var = q
-        if reset_after is not None and reset_after < 1:
-            raise ValueError(f"reset_after: must be >= 1 or None, got {reset_after}")
-        if reset_precision is not None and not reset_precision > 0:
-            raise ValueError(f"reset_precision: must be > 0 or None, got {reset_precision}")
+        check_reset(reset_after, reset_precision)
         self.gate = gate
         self.reset_after = reset_after
         self.reset_precision = reset_precision
@@ -345,3 +342,13 @@ def error_trigger(estimate: np.ndarray, truth: np.ndarray, threshold: float) -> 
     Needs the ground truth, which a robot never has: kept only as a comparison.
     """
     return bool(np.hypot(estimate[0] - truth[0], estimate[1] - truth[1]) > threshold)
+
+
+def check_reset(reset_after: int | None, reset_precision: float | None) -> None:
+    """The re-initialization settings of an intermittent EKF: ``reset_after`` agreeing rejected
+    fixes (>= 1, or None: never), each at most ``reset_precision`` times the filter's position
+    variance (> 0, or None: any). ValueError naming the bad one."""
+    if reset_after is not None and reset_after < 1:
+        raise ValueError(f"reset_after: must be >= 1 or None, got {reset_after}")
+    if reset_precision is not None and not reset_precision > 0:
+        raise ValueError(f"reset_precision: must be > 0 or None, got {reset_precision}")

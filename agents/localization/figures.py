@@ -52,7 +52,7 @@ def write_all(out: Path, run, errors: dict[str, np.ndarray]) -> list[str]:
         name = f"variance_beacon_B{i + 1}.png"
         variance_map_figure(out / name, t1, var, 0.0, f"Fig. 42: B{i + 1} position variance {params.BEACON_VAR} m$^2$")
         names.append(name)
-    for var, label in ((params.BEARING_VAR, "43"), (0.01, "44")):
+    for var, label in ((params.BEARING_VAR, "45"), (0.01, "44")):
         name = f"variance_bearing_{var:g}.png"
         variance_map_figure(out / name, t1, 0.0, var, f"Fig. {label}: bearing variance {var:g} rad$^2$")
         names.append(name)

@@ -65,7 +65,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from agents.localization import params
 from agents.localization.checks import as_array
 from agents.localization.covariance import total_covariance_unscented
-from agents.localization.ekf import GATE_99
+from agents.localization.ekf import GATE_99, check_reset
 from agents.localization.geometry import bearings_to, wrap, wrap_angle
 from agents.localization.total import total
 
@@ -303,10 +303,7 @@ class QuadrotorEKF:
             raise ValueError(f"input_var: expected shape (3,) or (3, 3), got {q.shape}")
         if np.any(np.diag(q) < 0):
             raise ValueError("input_var: variances must be >= 0")
-        if reset_after is not None and reset_after < 1:
-            raise ValueError(f"reset_after: must be >= 1 or None, got {reset_after}")
-        if reset_precision is not None and not reset_precision > 0:
-            raise ValueError(f"reset_precision: must be > 0 or None, got {reset_precision}")
+        check_reset(reset_after, reset_precision)
         self.input_var = q
         self.gate = gate
         self.reset_after = reset_after

@@ -51,14 +51,16 @@ def test_self_configured_candidates_avoid_the_circle(result):
         assert c["min_distance_to_circle"] > 0.05 * metrics["parameters"]["d_max"]
 
 
-def test_triangle_grid_is_the_density_minimum(result):
+def test_the_triangle_lattice_is_the_density_minimum(result):
     _, metrics = result
     s = metrics["strategies"]
-    grid = s["triangle_grid"]
-    assert grid["covered"] == 1.0
+    grid, lattice = s["triangle_grid"], s["equilateral"]
+    assert grid["covered"] == lattice["covered"] == 1.0
     for name, m in s.items():
-        if m["covered"] == 1.0:
+        if m["covered"] == 1.0 and name != "equilateral":
             assert grid["beacons"] <= m["beacons"] + 2, name  # at most the border's slack
+            # grown pair by pair (Figs. 52-53), the lattice with its border clipped needs fewer still
+            assert lattice["beacons"] < m["beacons"], name
     # what the extra beacons buy: the adaptive designs are better localized
     assert s["algorithm5"]["fraction_below_0.1"] > grid["fraction_below_0.1"]
 

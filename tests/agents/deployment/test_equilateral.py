@@ -16,10 +16,10 @@ UNIT = poly_.validate_polygon(poly_.UNIT_SQUARE)
 
 @pytest.fixture
 def registered(monkeypatch):
-    """growth's registry after the one-line addition (E.register), plus a "refuse" variant."""
-    strategies, choosers = E.register(G.STRATEGIES, G._CHOOSERS)
-    choosers["equilateral_refuse"] = functools.partial(E.chooser, border="refuse")
-    monkeypatch.setattr(G, "STRATEGIES", strategies + ("equilateral_refuse",))
+    """growth's registry (the strategy is in it), plus a "refuse" variant."""
+    assert E.NAME in G.STRATEGIES
+    choosers = {**G._CHOOSERS, "equilateral_refuse": functools.partial(E.chooser, border="refuse")}
+    monkeypatch.setattr(G, "STRATEGIES", G.STRATEGIES + ("equilateral_refuse",))
     monkeypatch.setattr(G, "_CHOOSERS", choosers)
     return G
 
@@ -136,15 +136,11 @@ def test_refused_border_growth_is_exactly_the_lattice_in_omega(registered, d, an
 @pytest.fixture(scope="module")
 def covering():
     """Clipped growth at d_MAX = 0.25 run until no border beacon reaches a deficit."""
-    strategies, choosers = E.register(G.STRATEGIES, G._CHOOSERS)
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(G, "STRATEGIES", strategies)
-        mp.setattr(G, "_CHOOSERS", choosers)
-        cfg = _cfg(0.25, budget=120)
-        full = G.grow(E.NAME, cfg, seed=0, min_beacons=cfg.budget)
-        stop = G.grow(E.NAME, cfg, seed=0)
-        again = G.grow(E.NAME, cfg, seed=0)
-        other = G.grow(E.NAME, cfg, seed=7)
+    cfg = _cfg(0.25, budget=120)
+    full = G.grow(E.NAME, cfg, seed=0, min_beacons=cfg.budget)
+    stop = G.grow(E.NAME, cfg, seed=0)
+    again = G.grow(E.NAME, cfg, seed=0)
+    other = G.grow(E.NAME, cfg, seed=7)
     return cfg, full, stop, again, other
 
 
@@ -232,12 +228,7 @@ def test_bad_border():
         E.chooser(G.Config(), UNIT, np.random.default_rng(0), border="wrap")
 
 
-def test_register_is_pure_and_idempotent():
-    def other(cfg, polygon, rng):
-        return None
-
-    strategies, choosers = ("other",), {"other": other}
-    s2, c2 = E.register(strategies, choosers)
-    assert strategies == ("other",) and choosers == {"other": other}
-    assert s2 == ("other", E.NAME) and c2 == {"other": other, E.NAME: E.chooser}
-    assert E.register(s2, c2) == (s2, c2)
+def test_it_grows_through_the_registry_in_the_experiments_seed_order():
+    assert G.STRATEGIES[-1] == E.NAME  # appended: every other strategy keeps its seed (seed + index)
+    g = G.grow(E.NAME, _cfg(0.25), seed=0)
+    assert g.covered_at is not None

@@ -1,0 +1,144 @@
+"""``launcher.reproduction`` (``swarm experiment thesis``) in quick mode, run once into a temporary folder.
+
+The report must list every chapter-6 figure (40-61) with an allowed verdict, give a reason for
+every verdict but "reproduced", link only figures that exist, and its numbers must be the ones a
+direct call of the science functions gives (checked independently for a few of them).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from launcher import reproduction as rep
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("thesis")
+    return out, rep.run(out, seed=0, quick=True)
+
+
+def claims(result) -> dict[str, dict]:
+    return {c["figure"]: c for c in result["claims"]}
+
+
+def test_every_chapter6_figure_appears_once_with_its_sub_letters(report):
+    _, result = report
+    labels = [c["figure"] for c in result["claims"]]
+    assert len(labels) == len(set(labels))
+    assert all(re.fullmatch(r"\d+([a-z]| \(2nd\))?", label) for label in labels)
+    numbers = {rep.figure_number(label) for label in labels}
+    assert set(range(40, 62)) <= numbers
+    for n in range(40, 62):
+        suffixes = [label[len(str(n)):] for label in labels if rep.figure_number(label) == n]
+        # the bare number once, or its sub-letters only, or (a duplicated caption) the number and "(2nd)"
+        lettered = suffixes and all(re.fullmatch("[a-z]", s) for s in suffixes)
+        assert suffixes in ([""], ["", " (2nd)"]) or lettered, (n, suffixes)
+
+
+def test_verdicts_are_allowed_and_every_non_reproduced_one_has_a_reason(report):
+    _, result = report
+    for c in result["claims"]:
+        assert c["verdict"] in rep.VERDICTS, c["figure"]
+        if c["verdict"] != "reproduced":
+            assert c["reason"].strip(), c["figure"]
+        assert c["thesis"].strip() and c["section"].strip() and c["ours"].strip()
+    assert result["counts"] == {v: sum(c["verdict"] == v for c in result["claims"]) for v in rep.VERDICTS}
+    assert sum(result["counts"].values()) == len(result["claims"])
+
+
+def test_json_on_disk_is_the_returned_result(report):
+    out, result = report
+    assert json.loads((out / rep.METRICS_FILE).read_text()) == json.loads(json.dumps(result))
+    for name in rep.EXPERIMENTS:
+        assert (out / name / "metrics.json").exists()
+
+
+def test_report_links_only_figures_that_exist_and_lists_every_claim(report):
+    out, result = report
+    text = (out / rep.REPORT_FILE).read_text()
+    links = re.findall(r"\]\(([^)]+)\)", text)
+    assert links, "the quick run draws the coverage figures: some must be linked"
+    for link in links:
+        assert (out / link).is_file(), link
+    rows = [line for line in text.splitlines() if line.startswith("| ") and not line.startswith("| Fig.")]
+    assert [row.split("|")[1].strip() for row in rows] == [c["figure"] for c in result["claims"]]
+    for c in result["claims"]:
+        assert all((out / f).is_file() for f in c["figures"])
+        assert not any((out / f).exists() for f in c["missing_figures"])
+
+
+def test_beacon_variance_maps_are_what_variance_map_gives(report):
+    from agents.localization import params
+    from agents.localization.covariance import variance_map
+
+    _, result = report
+    xs = np.arange(0.0, 1.0 + params.MAP_STEP / 2, params.MAP_STEP)
+    b = params.beacons_table1()
+    medians = [float(np.median(variance_map(b, xs, xs, np.eye(3)[i] * params.BEACON_VAR, 0.0).mean)) for i in range(3)]
+    c = claims(result)
+    assert c["42b"]["numbers"]["medians"] == pytest.approx(medians, rel=1e-12)
+    assert c["44"]["numbers"]["median_44"] == pytest.approx(float(np.median(variance_map(b, xs, xs, 0.0, 0.01).mean)), rel=1e-12)
+
+
+def test_kalman_numbers_are_the_experiments_and_a_direct_replay(report):
+    from agents.localization import params
+    from agents.localization.experiment import position_errors, simulate_run
+
+    out, result = report
+    metrics = json.loads((out / "localization" / "metrics.json").read_text())
+    n = claims(result)["48"]["numbers"]
+    for name, value in n["rmse"].items():
+        assert value == metrics["methods"][name]["rmse"]
+    rng = np.random.default_rng(0)
+    err = np.array([position_errors(simulate_run(rng, params.beacons_table2()))["dead_reckoning"] for _ in range(metrics["runs"])])
+    assert n["replayed_rmse_dead_reckoning"] == pytest.approx(float(np.sqrt(np.mean(err**2))), rel=1e-12)
+    assert n["replayed_rmse_dead_reckoning"] == pytest.approx(metrics["methods"]["dead_reckoning"]["rmse"], rel=1e-12)
+
+
+def test_cells_visited_by_iteration_100_is_what_simulate_gives(report):
+    from agents.coverage import params as P
+    from agents.coverage.density import thesis_density
+    from agents.coverage.robot import CoverageContext
+    from agents.coverage.simulate import simulate
+    from agents.coverage.space import MissionSpace, grid
+    from agents.coverage.voronoi import tessellate
+
+    _, result = report
+    space = MissionSpace.unit_square()
+    g = grid(space, P.DEFAULT.grid_spacing)
+    tess = tessellate(g, P.DEFAULT.exploration.cells, np.random.default_rng(0), P.DEFAULT.exploration.lloyd_iterations)
+    run = simulate([P.EXPLORATION_START], CoverageContext(space, g, tess, P.DEFAULT, "F3"), thesis_density, 100)
+    visited = len({int(v) for v in run.visits[:, 0] if v >= 0})
+    assert claims(result)["59"]["numbers"]["visited_at_100"] == visited
+    assert claims(result)["58b"]["numbers"]["same_cells_as_experiment"] is True
+
+
+def test_triangle_grid_numbers_are_the_deployment_experiments(report):
+    out, result = report
+    metrics = json.loads((out / "deployment" / "metrics.json").read_text())
+    n = claims(result)["50"]["numbers"]
+    assert n["grid_mean"] == metrics["selection"]["best"]["mean_variance"]
+    assert n["algorithm5_regrown_matches"] is True
+
+
+def test_format_table_has_the_counts_and_one_line_per_figure(report):
+    _, result = report
+    table = rep.format_table(result).splitlines()
+    assert table[0].startswith("thesis reproduction: ")
+    assert all(f"{n} {v}" in table[0] for v, n in result["counts"].items())
+    assert [line.split()[1] for line in table[1:]] == [c["figure"].split()[0] for c in result["claims"]]
+
+
+def test_a_verdict_outside_the_set_or_without_a_reason_is_refused(tmp_path):
+    ctx = rep.Context(tmp_path, 0, {}, {})
+    bad = rep.Claim("99", "-", "-", lambda ctx: {}, lambda n: rep.Finding("differs", "-", " "))
+    with pytest.raises(ValueError, match="needs a reason"):
+        rep.evaluate(bad, ctx)
+    odd = rep.Claim("99", "-", "-", lambda ctx: {}, lambda n: rep.Finding("maybe", "-", "why"))
+    with pytest.raises(ValueError, match="not in"):
+        rep.evaluate(odd, ctx)
