@@ -19,6 +19,9 @@ Verdicts (:data:`VERDICTS`):
 The thesis numbers two captions "Figure 56" (the density R, and R-hat/F of robot 1): the second
 is reported as "56 (2nd)". Its two "Figure 57" captions show one experiment, reported as 57a/57b
 as the text refers to them. Fig. 37 (chapter 5) is added because its metric is worth a note.
+:data:`SECTION_CLAIMS` add results the thesis discusses in other sections, with no ch. 6 figure:
+the quadrotor EKF (Sec. 3.5.3), the J(s) trade-off (App. A) and the patterns' density (Sec. 4.3.1),
+labelled by section ("§3.5.3", "App. A", "§4.3.1") and marked ``"kind": "section"`` in the rows.
 
 Outputs: ``out/localization``, ``out/deployment``, ``out/coverage`` (each experiment's own
 ``metrics.json`` and figures), ``out/REPRODUCTION.md`` (the table, figures linked relative to
@@ -55,6 +58,19 @@ QUICK_OPTIONS: dict[str, dict] = {
     "deployment": {"per_side": 30, "budget": 50, "figures": False},
     "coverage": {"iterations": 120, "lloyd_restarts": 1, "lloyd_grid": 40},
 }
+
+#: Sizes of the section claims' direct computations (``options["sections"]``): the quadrotor's
+#: Monte Carlo runs, and the J(s) trade-off curve's weights w2 and ascent steps.
+FULL_OPTIONS["sections"] = {"quadrotor_runs": 300, "omega2": [0.0, 0.5, 1.0, 2.0, 4.0, 8.0], "ascent_steps": 120}
+QUICK_OPTIONS["sections"] = {"quadrotor_runs": 30, "omega2": [0.0, 1.0, 4.0], "ascent_steps": 40}
+#: App. A's trade-off set-up (tests/agents/coverage/test_tradeoff.py): four robots, base (0, 0),
+#: an energy model whose distance term matters on the unit square (relays beat hops > 0.28 m),
+#: and faster motion than the thesis's 0.02 m per step so the ascents settle in ~100 steps.
+TRADEOFF_START = ((0.3, 0.35), (0.55, 0.5), (0.7, 0.7), (0.25, 0.7))
+TRADEOFF_ENERGY = {"gamma": 0.02, "beta": 1.0, "n": 2, "eta": 0.02}
+TRADEOFF_MOTION = {"max_step": 0.04, "gain": 0.1}
+PATTERN_DENSITY = 24.0  # beacons per m^2 for Sec. 4.3.1's equal-density comparison (all three cover)
+PATTERN_SAMPLES = 40  # sample points per side of the unit square
 
 # Tolerances of the computed tests (stated in the reasons).
 ORDER_OF_MAGNITUDE = 10.0  # "same order": within this factor
@@ -898,7 +914,9 @@ def _m56b(ctx: Context) -> dict:
             "min_robot_distance": distances, "overlap_distance": 2 * sensing.radius, "D": sensing.radius,
             "replay_matches_experiment": [len(r.cells) == c["iterations"] for r, c in
                                           zip(ctx.gradient_runs, ctx.cov["gradient"]["configurations"])],
-            "starts": [list(map(list, s)) for s in P.GRADIENT_STARTS]}
+            "starts": [list(map(list, s)) for s in P.GRADIENT_STARTS],
+            "figure": ctx.cov.get("attenuation"),
+            "figure_drawn": (ctx.out / C / "weight_attenuated.png").is_file()}
 
 
 def _j56b(n: dict) -> Finding:
@@ -906,12 +924,34 @@ def _j56b(n: dict) -> Finding:
             f"{_g(n['weight_at_P2_with_neighbour_there'], 2)} (p0 = 1): the peak becomes a minimum; in our two runs the robots "
             "come no closer than " + " / ".join(f"{d:.2f}" for d in n["min_robot_distance"])
             + f" m (disks overlap below {n['overlap_distance']:.1f} m)")
+    f = n["figure"]
+    if f:
+        ours += (f"; our figure: robot 1 at ({f['robot'][0]:.3f}, {f['robot'][1]:.3f}) after the first run, neighbour "
+                 f"placed on P2 {f['distance']:.3f} m away (< D = {f['D']}): R-hat at P2 {f['rhat_at_peak']:.3f} (disk "
+                 f"max {f['rhat_disk_max']:.3f}), weight at P2 {_g(f['weight_at_peak'], 2)} (disk min "
+                 f"{_g(f['weight_disk_min'], 2)}, max {f['weight_disk_max']:.3f})")
     acted = min(n["min_robot_distance"]) < n["overlap_distance"]
-    return Finding("differs", ours,
-                   "the figure is missing: rhat_gradient_robot1.png shows robot 1's R-hat, not the attenuated weight F. "
-                   "The statement checks out as computed here"
-                   + (", and the attenuation acts in our runs (the disks overlap in at least one)" if acted else
-                      ", but in our runs the robots never come within each other's sensing, so it never acts"))
+    computed = n["weight_at_P2_with_neighbour_there"] < 0.01 * n["R_at_P2"]
+    drawn = bool(f) and n["figure_drawn"]
+    shown = drawn and (f["distance"] < f["D"] and f["rhat_at_peak"] >= (1 - SAME) * f["rhat_disk_max"]
+                       and f["weight_at_peak"] <= f["weight_disk_min"] + 0.01 * f["rhat_at_peak"])
+    runs = (" In our runs the robots never come within D of each other by themselves (closest "
+            + " / ".join(f"{d:.2f}" for d in n["min_robot_distance"]) + " m"
+            + ("; the disks overlap in at least one run, so the attenuation acts there at the disks' rim)" if acted else
+               "; the disks never overlap, so it never acts)")
+            + ", so the figure places the neighbour on P2 at robot 1's last position.")
+    if computed and shown:
+        return Finding("reproduced", ours,
+                       "test: R(P2) (1 - p_k(P2)) < 1 % of R(P2) with a neighbour on P2, and in our figure (weight_attenuated.png) "
+                       "P2 is the maximum of robot 1's R-hat on its disk (within 10 %) and the minimum of the weight R-hat "
+                       "(1 - p_k) there (within 1 % of R-hat(P2))." + runs)
+    if not drawn:
+        why = "the figure is missing (weight_attenuated.png not drawn in this run)"
+    elif not computed:
+        why = "the weight at P2 with a neighbour there is not attenuated below 1 % of R(P2)"
+    else:
+        why = "in our figure P2 is not both the peak of R-hat and the minimum of the weight on robot 1's disk"
+    return Finding("differs", ours, why + ("; the statement checks out as computed" if computed else "") + "." + runs)
 
 
 def _m57a(ctx: Context) -> dict:
@@ -1080,6 +1120,83 @@ def _j37(n: dict) -> Finding:
     return Finding("differs", "ch. 5 - " + ours, "updating the model does not improve the coverage." + note)
 
 
+# Section claims: results the thesis discusses outside ch. 6's figures ---------------------------
+
+
+def _mquadrotor(ctx: Context) -> dict:
+    from agents.localization.quadrotor import monte_carlo
+
+    r = monte_carlo(ctx.options["sections"]["quadrotor_runs"], seed=ctx.seed)
+    per_step = {k: np.sqrt(np.mean(e ** 2, axis=0)) for k, e in r.errors.items()}
+    return {"runs": r.runs, "steps": int(r.errors["ekf"].shape[1]), "rmse": r.rmse, "fixes_arrived": r.arrived,
+            "fixes_fused": r.fused, "mean_nees": float(np.mean(r.ekf_nees)),
+            "steps_ekf_best": float(np.mean((per_step["ekf"] < per_step["dead_reckoning"]) & (per_step["ekf"] < per_step["total"])))}
+
+
+def _jquadrotor(n: dict) -> Finding:
+    e = n["rmse"]
+    ours = (f"figure-eight, {n['runs']} Monte Carlo runs of {n['steps']} steps, Table 2 beacons, a fix arriving with "
+            f"probability 0.5 ({n['fixes_arrived']:.1f} usable per run, {n['fixes_fused']:.1f} fused): position RMSE "
+            f"dead reckoning {e['dead_reckoning']:.3f} m, ToTal alone {e['total']:.3f} m, EKF {e['ekf']:.4f} m; the EKF "
+            f"is best at {n['steps_ekf_best']:.0%} of the steps; mean NEES {n['mean_nees']:.2f} (5 dof)")
+    if e["ekf"] < e["dead_reckoning"] and e["ekf"] < e["total"]:
+        return Finding("reproduced", ours, "test: the EKF's RMSE is below both dead reckoning's and ToTal alone's "
+                       f"({e['ekf'] / min(e['dead_reckoning'], e['total']):.2f} of the better one)")
+    return Finding("differs", ours, "the EKF does not beat both dead reckoning and ToTal alone on the quadrotor")
+
+
+def _mtradeoff(ctx: Context) -> dict:
+    from dataclasses import replace
+
+    from agents.coverage.params import DEFAULT, MotionParams, RadioEnergyParams
+    from agents.coverage.tradeoff import tradeoff_curve
+
+    o = ctx.options["sections"]
+    c = tradeoff_curve(o["omega2"], np.array(TRADEOFF_START), 1.0, o["ascent_steps"],
+                       energy=RadioEnergyParams(**TRADEOFF_ENERGY), params=replace(DEFAULT, motion=MotionParams(**TRADEOFF_MOTION)))
+    return {"omega2": c.omega2, "F": c.F, "G": c.G, "J": c.J, "mean_hops": c.hops, "steps": o["ascent_steps"],
+            "robots": len(TRADEOFF_START)}
+
+
+def _jtradeoff(n: dict) -> Finding:
+    ours = (f"J(s) = F - w2 G, {n['robots']} robots from the same start, base (0, 0), {n['steps']} ascent steps; final "
+            + "; ".join(f"w2 {w:g}: F {f:.3f}, G {g:.4f}" for w, f, g in zip(n["omega2"], n["F"], n["G"])))
+    f_down, g_down = bool(np.all(np.diff(n["F"]) <= 0)), bool(np.all(np.diff(n["G"]) <= 0))
+    if f_down and g_down and n["F"][-1] < n["F"][0] and n["G"][-1] < n["G"][0]:
+        return Finding("reproduced", ours, "test: the final F and G are non-increasing as w2 grows (detection traded for "
+                       "communication energy) and both fall overall")
+    return Finding("differs", ours, f"F non-increasing in w2: {'yes' if f_down else 'no'}; G non-increasing: "
+                   f"{'yes' if g_down else 'no'}")
+
+
+def _mpatterns(ctx: Context) -> dict:
+    from agents.deployment import params as DP
+    from agents.deployment.patterns import PATTERNS, coverage_density, quality_versus_density
+
+    c = quality_versus_density(densities=(PATTERN_DENSITY,), per_side=PATTERN_SAMPLES)
+    return {"patterns": list(PATTERNS), "d_max": DP.D_MAX,
+            "coverage_density": [coverage_density(name, DP.D_MAX) for name in PATTERNS],
+            "density": PATTERN_DENSITY, "U": c.U[:, 0], "mean_variance": c.mean_variance[:, 0], "covered": c.covered[:, 0]}
+
+
+def _jpatterns(n: dict) -> Finding:
+    names = n["patterns"]
+    ours = (f"d_max = {n['d_max']} m: density for 3 beacons within d_max everywhere "
+            + ", ".join(f"{p} {r:.1f}" for p, r in zip(names, n["coverage_density"]))
+            + f" per m^2; at {n['density']:g} per m^2 worst-point U (Eq. 30) "
+            + ", ".join(f"{p} {u:.4f}" for p, u in zip(names, n["U"])) + " m^2, mean "
+            + ", ".join(f"{p} {m:.4f}" for p, m in zip(names, n["mean_variance"])) + " m^2")
+    tri = names.index("triangle")
+    lowest_density = int(np.argmin(n["coverage_density"])) == tri
+    lowest_u = n["U"][tri] is not None and int(np.argmin([np.inf if u is None else u for u in n["U"]])) == tri
+    means_close = max(n["mean_variance"]) < (1 + 0.1) * min(n["mean_variance"])
+    if lowest_density and lowest_u and means_close:
+        return Finding("reproduced", ours, "test: the triangle lattice needs the lowest density and, at equal density, has "
+                       "the lowest worst-point variance U; the three means agree within 10 % (no ordering claimed there)")
+    return Finding("differs", ours, f"triangle lowest density: {'yes' if lowest_density else 'no'}; lowest U: "
+                   f"{'yes' if lowest_u else 'no'}; means within 10 %: {'yes' if means_close else 'no'}")
+
+
 L = "localization/"
 D = "deployment/"
 C = "coverage/"
@@ -1135,7 +1252,7 @@ CLAIMS: tuple[Claim, ...] = (
           "(Eqs. 55-56); P1 is the global maximum.", _m56, _j56, (C + "gradient_paths.png",), illustration=True),
     Claim("56 (2nd)", "6.3.1", "Robot 1's R-hat and weight F: when the robots come within sensing range, R is "
           "attenuated by the neighbour's sensing; the peak at P2 turns into a minimum of F and robot 1 heads for "
-          "other peaks.", _m56b, _j56b, (C + "rhat_gradient_robot1.png",)),
+          "other peaks.", _m56b, _j56b, (C + "weight_attenuated.png", C + "rhat_gradient_robot1.png")),
     Claim("57a", "6.3.2", "Two robots with local knowledge only (D = 0.2 m): both converge to local maxima of F while the "
           "global maximum at P1 is neglected.", _m57a, _j57a, (C + "gradient_paths.png",), illustration=True),
     Claim("57b", "6.3.2", "Other initial positions lead to other convergence points.",
@@ -1155,15 +1272,28 @@ CLAIMS: tuple[Claim, ...] = (
           "changing R(x, t) fresh, so coverage stays good.", _m37, _j37),
 )
 
+#: Results the thesis discusses in other sections (no ch. 6 figure); their labels name the section.
+SECTION_CLAIMS: tuple[Claim, ...] = (
+    Claim("§3.5.3", "3.5.3", "Quadrotor model (and the localization of Sec. 3.5): fusing intermittent ToTal fixes with the "
+          "model's prediction in an EKF localizes better than dead reckoning or triangulation alone.",
+          _mquadrotor, _jquadrotor),
+    Claim("App. A", "App. A", "J(s) = w1 F(s) - w2 G(s): weighting the communication cost G more (larger w2) trades "
+          "detection F for communication energy.", _mtradeoff, _jtradeoff),
+    Claim("§4.3.1", "4.3.1", "Example 4.3.1: the triangle pattern needs the minimum beacon density to give every point three "
+          "beacons within d_max, and is the minimum-uncertainty pattern.", _mpatterns, _jpatterns),
+)
+
 
 # ----------------------------------------------------------------------------------------------
 # Running, the report and the table.
 # ----------------------------------------------------------------------------------------------
 
 
-def figure_number(figure: str) -> int:
-    """The thesis's figure number of a claim's label ("42b" -> 42, "56 (2nd)" -> 56)."""
-    return int(re.match(r"\d+", figure).group())
+def figure_number(figure: str) -> int | None:
+    """The thesis's figure number of a claim's label ("42b" -> 42, "56 (2nd)" -> 56); None for a
+    section claim's label ("§3.5.3", "App. A")."""
+    match = re.match(r"\d+", figure)
+    return int(match.group()) if match else None
 
 
 def run_experiments(out: Path, seed: int, options: dict[str, dict]) -> tuple[dict[str, dict], dict[str, float]]:
@@ -1195,7 +1325,9 @@ def evaluate(claim: Claim, ctx: Context) -> dict:
         raise ValueError(f"Fig. {claim.figure}: verdict {finding.verdict!r} not in {VERDICTS}")
     if finding.verdict != "reproduced" and not finding.reason.strip():
         raise ValueError(f"Fig. {claim.figure}: {finding.verdict!r} needs a reason")
-    return {"figure": claim.figure, "number": figure_number(claim.figure), "section": claim.section,
+    number = figure_number(claim.figure)
+    return {"figure": claim.figure, "number": number, "kind": "figure" if number is not None else "section",
+            "section": claim.section,
             "thesis": claim.thesis, "ours": finding.ours, "verdict": finding.verdict, "reason": finding.reason,
             "numbers": numbers, "figures": drawn,
             "missing_figures": [f for f in claim.figures if not (ctx.out / f).exists()], "seconds": seconds}
@@ -1210,7 +1342,7 @@ def run(out: Path, seed: int = 0, quick: bool = False) -> dict:
     metrics, seconds = run_experiments(out, seed, options)
     ctx = Context(out, seed, metrics, options)
     claims_started = time.monotonic()
-    claims = [evaluate(c, ctx) for c in CLAIMS]
+    claims = [evaluate(c, ctx) for c in CLAIMS + SECTION_CLAIMS]
     seconds["claims"] = round(time.monotonic() - claims_started, 1)
     seconds["total"] = round(time.monotonic() - started, 1)
     result = {
@@ -1245,7 +1377,8 @@ def markdown(result: dict) -> str:
         "Verdicts: *reproduced* (the stated test passes), *corrected* (the thesis is wrong for a known reason; our "
         "number is the correct one), *differs* (our result differs; the reason says how and why), *not applicable* "
         "(nothing to compute). The thesis has two captions numbered 56: the second is \"56 (2nd)\". Fig. 37 "
-        "(chapter 5) is added at the end.",
+        "(chapter 5) is added after the figures, then results of other sections that no ch. 6 figure shows, "
+        "labelled by section (\"§3.5.3\", \"App. A\", \"§4.3.1\").",
         "",
         "| Fig. | § | thesis says | we get | verdict | why | our figures |",
         "|---|---|---|---|---|---|---|",
@@ -1264,5 +1397,6 @@ def format_table(metrics: dict) -> str:
     lines = ["thesis reproduction: " + ", ".join(f"{n} {v}" for v, n in metrics["counts"].items())]
     for c in metrics["claims"]:
         ours = c["ours"] if len(c["ours"]) <= 110 else c["ours"][:107] + "..."
-        lines.append(f"Fig. {c['figure']:<9}{c['verdict']:<16}{ours}")
+        label = f"Fig. {c['figure']}" if c.get("kind", "figure") == "figure" else c["figure"]
+        lines.append(f"{label:<14}{c['verdict']:<16}{ours}")
     return "\n".join(lines)

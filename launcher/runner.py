@@ -460,6 +460,10 @@ def execute(
             reached = [bridge or endpoint]  # each router's endpoint as the other hosts reach it
             remote: dict[str, list[str]] = {}  # worker -> its agents (a mesh run)
             for k, name in enumerate(extra, start=1):
+                # A router links to the ones before it: on a line or in a mesh they must be up
+                # (listening) first, or its link waits for Zenoh's retry backoff.
+                if topology != "star" and k > 1 and await_alive([extra[k - 2]]):
+                    raise RuntimeError(f"routers did not come up: {extra[k - 2]}")
                 up, *also = uplinks(topology, reached)
                 if meshed is not None:  # the worker of host k starts the run's router there
                     toml = scn.to_toml_bytes(s).decode()

@@ -1,6 +1,7 @@
 """``swarm experiment coverage``: §6.3 of the thesis (Figs. 57-61) plus the CVT anchors.
 
 * local gradient (Eq. 37), two robots, two pairs of starts: where they stop (Fig. 57);
+  robot 1's R-hat and its weight R-hat (1 - p_k) with a neighbour within D (the 2nd Fig. 56);
 * one robot exploring with F2 (Eq. 58) and with F3 (Eq. 59) over a CVT for 1000 iterations
   (and with F1, Eq. 41, whose interest does not grow):
   when every cell has been visited, how far it travelled, the visit graph (Figs. 58-61);
@@ -60,6 +61,29 @@ def _gradient_runs(space: MissionSpace, g: Grid, tess, values: np.ndarray, param
         )
         runs.append(run)
     return out, runs
+
+
+def _attenuation(g: Grid, run, params: P.CoverageParams) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The thesis's second Fig. 56 at robot 1's last position of the first local-gradient run:
+    its local R-hat and the weight R-hat (1 - p_k) of Eq. 37 (``sensing.joint_detection``) with a
+    neighbour k placed on the peak P2 that robot 1 climbed, i.e. within its sensing radius D (in
+    our runs the two robots never come that close by themselves). Numbers over robot 1's disk."""
+    from agents.coverage.sensing import joint_detection
+
+    rhat = run.states[0].map.value
+    robot = run.positions[-1, 0]
+    peak = np.array(P.THESIS_PEAKS[1][0])
+    weight = rhat * (1.0 - joint_detection(g.centres, peak[None], params.sensing))
+    disk = (np.linalg.norm(g.centres - robot, axis=1) <= params.sensing.radius) & np.isfinite(rhat)
+    at_peak = int(np.argmin(np.linalg.norm(g.centres - peak, axis=1)))
+    numbers = {
+        "robot": robot.round(4).tolist(), "neighbour": peak.tolist(),
+        "distance": float(np.linalg.norm(robot - peak)), "D": params.sensing.radius,
+        "rhat_at_peak": float(rhat[at_peak]), "rhat_disk_max": float(rhat[disk].max()),
+        "weight_at_peak": float(weight[at_peak]), "weight_disk_min": float(weight[disk].min()),
+        "weight_disk_max": float(weight[disk].max()),
+    }
+    return numbers, rhat, weight
 
 
 def _exploration(space: MissionSpace, g: Grid, tess, params: P.CoverageParams, strategy: str, iterations: int):
@@ -144,6 +168,7 @@ def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts:
     maxima = single_sensor_maxima(space, g, values, params)
 
     gradient, gradient_runs = _gradient_runs(space, g, tess, values, params, maxima, P.GRADIENT_ITERATIONS)
+    attenuation, rhat1, weight1 = _attenuation(g, gradient_runs[0], params)
     f1 = _exploration(space, g, tess, params, "F1", iterations)[0]
     f2, run2, edges2, seen2 = _exploration(space, g, tess, params, "F2", iterations)
     f3, run3, edges3, seen3 = _exploration(space, g, tess, params, "F3", iterations)
@@ -176,6 +201,7 @@ def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts:
         },
         "single_robot_local_maxima": maxima,
         "gradient": {**gradient[0], "configurations": gradient},
+        "attenuation": attenuation,
         "F1": f1,
         "F2": f2,
         "F3": f3,
@@ -206,6 +232,8 @@ def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts:
         from agents.coverage import figures as fig
 
         fig.gradient_paths(out / "gradient_paths.png", g, values, gradient_runs, params.sensing.radius)
+        fig.weight_attenuated(out / "weight_attenuated.png", g, rhat1, weight1, np.array(attenuation["robot"]),
+                              np.array(attenuation["neighbour"]), params.sensing.radius, P.THESIS_PEAKS[1][0])
         fig.model_snapshots(out / "rhat_gradient_robot1.png", g, gradient_runs[0].snapshots, robot=0, title="R-hat of robot 1, local gradient")
         fig.model_snapshots(out / "rhat_F3.png", g, run3.snapshots, robot=0, title="R-hat, F3 exploration")
         fig.exploration_paths(out / "exploration_paths.png", g, tess, {"F2": run2, "F3": run3})

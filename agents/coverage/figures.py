@@ -118,3 +118,24 @@ def mixed(path: Path, g: Grid, model: np.ndarray, residual: np.ndarray, sites: n
         axes[1].add_patch(plt.Circle(r, radius, fill=False, ls="--", color="r"))
     axes[1].set(title="left for the robots: R-hat (1 - C_static), robots in red", xlim=(0, 1), ylim=(0, 1))
     _save(fig, path)
+
+
+def weight_attenuated(path: Path, g: Grid, rhat: np.ndarray, weight: np.ndarray, robot: np.ndarray, neighbour: np.ndarray,
+                      radius: float, peak: tuple[float, float]) -> None:
+    """The thesis's second Fig. 56: robot 1's local R-hat, and the weight R-hat (1 - p_k) it
+    integrates (Eq. 37) with the neighbour k within its sensing radius: the peak becomes a minimum."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
+    known = np.isfinite(rhat)
+    vmax = float(np.nanmax(rhat)) if np.any(known) else 1.0
+    titles = ("R-hat of robot 1 (local knowledge)", "weight R-hat (1 - p_k): neighbour within D")
+    for ax, values, title in zip(axes, (rhat, weight), titles):
+        image = _field(ax, g, values, vmin=0, vmax=vmax)
+        ax.plot(*robot, "wo", ms=7, mec="k", label="robot 1")
+        ax.add_patch(plt.Circle(robot, radius, fill=False, ls="--", color="w"))
+        ax.plot(*neighbour, "rs", ms=6, mec="k", label="neighbour")
+        ax.add_patch(plt.Circle(neighbour, radius, fill=False, ls=":", color="r"))
+        ax.plot(*peak, "k+", ms=10, label=f"peak P2 {peak}")
+        ax.set(xlim=(0, 1), ylim=(0, 1), aspect="equal", title=title)
+        fig.colorbar(image, ax=ax, shrink=0.8)
+    axes[0].legend(loc="lower left", fontsize=7)
+    _save(fig, path)

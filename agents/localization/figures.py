@@ -19,8 +19,19 @@ def _pyplot():
     return plt
 
 
+def _uncertain(beacon_var, n: int) -> np.ndarray:
+    """(n,) bool: which beacons have a non-zero position variance (scalar, (n,) or (n, 2, 2))."""
+    v = np.asarray(beacon_var, dtype=float)
+    if v.ndim == 0:
+        return np.full(n, bool(v != 0))
+    return np.any(v.reshape(n, -1) != 0, axis=1)
+
+
 def variance_map_figure(path: Path, beacons: np.ndarray, beacon_var, bearing_var, title: str, step: float = params.MAP_STEP) -> None:
-    """A saturated mean-variance map over the unit square (Figs. 42-45)."""
+    """A saturated mean-variance map over the unit square (Figs. 42-45).
+
+    As in the thesis's Fig. 42, an uncertain beacon (non-zero position variance) is marked red and
+    the exact ones plainly (white with a black edge); with no uncertain beacon all are plain."""
     plt = _pyplot()
     xs = np.arange(0.0, 1.0 + step / 2, step)
     vm = variance_map(beacons, xs, xs, beacon_var, bearing_var)
@@ -31,7 +42,14 @@ def variance_map_figure(path: Path, beacons: np.ndarray, beacon_var, bearing_var
     # Log scale: the variance spans many decades between the triangle's inside and the circle.
     floor = max(float(np.nanmin(shown)), params.MAP_SATURATION * 1e-6)
     image = ax.imshow(shown, origin="lower", extent=(0, 1, 0, 1), cmap="viridis", norm=LogNorm(vmin=floor, vmax=params.MAP_SATURATION))
-    ax.scatter(beacons[:, 0], beacons[:, 1], c="red", s=30, marker="^")
+    uncertain = _uncertain(beacon_var, len(beacons))
+    if np.any(~uncertain):
+        ax.scatter(beacons[~uncertain, 0], beacons[~uncertain, 1], c="white", edgecolors="black", s=30, marker="^",
+                   label="exact beacon")
+    if np.any(uncertain):
+        ax.scatter(beacons[uncertain, 0], beacons[uncertain, 1], c="red", edgecolors="black", s=60, marker="^",
+                   label="uncertain beacon")
+    ax.legend(loc="upper right", fontsize=7)
     fig.colorbar(image, ax=ax, label="(var x + var y) / 2  [m$^2$], saturated at 1")
     ax.set_title(title, fontsize=9)
     ax.set_xlabel("x [m]")

@@ -26,10 +26,18 @@ def claims(result) -> dict[str, dict]:
     return {c["figure"]: c for c in result["claims"]}
 
 
+SECTION_LABELS = ["§3.5.3", "App. A", "§4.3.1"]
+
+
 def test_every_chapter6_figure_appears_once_with_its_sub_letters(report):
     _, result = report
-    labels = [c["figure"] for c in result["claims"]]
-    assert len(labels) == len(set(labels))
+    every = [c["figure"] for c in result["claims"]]
+    assert len(every) == len(set(every))
+    # section claims (no ch. 6 figure) come last, labelled by their section, with no figure number
+    sections = [c for c in result["claims"] if c["kind"] == "section"]
+    assert [c["figure"] for c in sections] == SECTION_LABELS == every[-len(SECTION_LABELS):]
+    assert all(c["number"] is None and rep.figure_number(c["figure"]) is None for c in sections)
+    labels = [c["figure"] for c in result["claims"] if c["kind"] == "figure"]
     assert all(re.fullmatch(r"\d+([a-z]| \(2nd\))?", label) for label in labels)
     numbers = {rep.figure_number(label) for label in labels}
     assert set(range(40, 62)) <= numbers
@@ -124,6 +132,50 @@ def test_triangle_grid_numbers_are_the_deployment_experiments(report):
     n = claims(result)["50"]["numbers"]
     assert n["grid_mean"] == metrics["selection"]["best"]["mean_variance"]
     assert n["algorithm5_regrown_matches"] is True
+
+
+def test_section_claims_have_allowed_verdicts_and_the_direct_calls_numbers(report):
+    from dataclasses import replace
+
+    from agents.coverage.params import DEFAULT, MotionParams, RadioEnergyParams
+    from agents.coverage.tradeoff import tradeoff_curve
+    from agents.deployment import params as DP
+    from agents.deployment.patterns import coverage_density, quality_versus_density
+    from agents.localization.quadrotor import monte_carlo
+
+    _, result = report
+    c = claims(result)
+    for label in SECTION_LABELS:
+        assert c[label]["verdict"] in ("reproduced", "differs"), label
+        assert c[label]["figures"] == [] and c[label]["missing_figures"] == []
+    sizes = rep.QUICK_OPTIONS["sections"]
+    q = c["§3.5.3"]["numbers"]
+    assert q["runs"] == sizes["quadrotor_runs"] < rep.FULL_OPTIONS["sections"]["quadrotor_runs"] == 300
+    assert q["rmse"] == pytest.approx(monte_carlo(sizes["quadrotor_runs"], seed=0).rmse, rel=1e-12)
+    t = c["App. A"]["numbers"]
+    curve = tradeoff_curve(sizes["omega2"], np.array([[0.3, 0.35], [0.55, 0.5], [0.7, 0.7], [0.25, 0.7]]), 1.0,
+                           sizes["ascent_steps"], energy=RadioEnergyParams(gamma=0.02, beta=1.0, n=2, eta=0.02),
+                           params=replace(DEFAULT, motion=MotionParams(max_step=0.04, gain=0.1)))
+    assert t["omega2"] == list(sizes["omega2"])
+    assert t["F"] == pytest.approx(curve.F.tolist(), rel=1e-12) and t["G"] == pytest.approx(curve.G.tolist(), rel=1e-12)
+    assert all(f"w2 {w:g}: F {f:.3f}" in c["App. A"]["ours"] for w, f in zip(curve.omega2, curve.F))
+    p = c["§4.3.1"]["numbers"]
+    assert p["coverage_density"][0] == coverage_density("triangle", DP.D_MAX)
+    direct = quality_versus_density(densities=(rep.PATTERN_DENSITY,), per_side=rep.PATTERN_SAMPLES)
+    assert p["U"] == pytest.approx(direct.U[:, 0].tolist(), rel=1e-12)
+    # the verdicts follow the stated tests on those numbers
+    assert (c["§3.5.3"]["verdict"] == "reproduced") == (q["rmse"]["ekf"] < min(q["rmse"]["dead_reckoning"], q["rmse"]["total"]))
+    assert (c["App. A"]["verdict"] == "reproduced") == bool(np.all(np.diff(curve.F) <= 0) and np.all(np.diff(curve.G) <= 0))
+
+
+def test_second_fig56_needs_its_figure(report):
+    out, result = report
+    c = claims(result)["56 (2nd)"]
+    assert "coverage/weight_attenuated.png" in c["figures"] and (out / "coverage" / "weight_attenuated.png").is_file()
+    assert c["numbers"]["figure_drawn"] is True
+    missing = dict(c["numbers"], figure_drawn=False)
+    assert rep._j56b(missing).verdict == "differs" and "missing" in rep._j56b(missing).reason
+    assert rep._j56b(c["numbers"]).verdict == c["verdict"]
 
 
 def test_format_table_has_the_counts_and_one_line_per_figure(report):

@@ -22,7 +22,7 @@ def test_metrics_file_and_figures(metrics):
         assert key in m
     assert set(m["lloyd"]) == {"4", "16", "64"}
     assert {"final_F", "converged_to"} <= set(m["gradient"])
-    for name in ("gradient_paths", "rhat_F3", "rhat_gradient_robot1", "exploration_paths", "visit_graph", "visited_cells", "lloyd", "mixed"):
+    for name in ("gradient_paths", "weight_attenuated", "rhat_F3", "rhat_gradient_robot1", "exploration_paths", "visit_graph", "visited_cells", "lloyd", "mixed"):
         assert (out / f"{name}.png").stat().st_size > 5000
     table = experiment.format_table(m)
     assert "F3" in table and "N*H" in table
@@ -55,6 +55,17 @@ def test_f2_and_f3_visit_every_cell_within_the_bound_and_f3_travels_less(metrics
     assert team["visited_known_to_each"] == [m["F3"]["cells"]] * 2 and team["merge_commutes"]
     # Eq. 41 (F1), whose interest does not grow, settles on a peak and leaves cells unvisited
     assert m["F1"]["all_visited_at"] is None and m["F1"]["visited_cells"] < m["F1"]["cells"]
+
+
+def test_second_fig56_weight_is_attenuated_where_the_neighbour_is(metrics):
+    """Robot 1 ends its first local-gradient run on P2; with a neighbour placed on P2 (within D)
+    the weight R-hat (1 - p_k) drawn in weight_attenuated.png has its minimum there."""
+    _, m = metrics
+    a = m["attenuation"]
+    assert a["distance"] < a["D"] and a["neighbour"] == [0.4, 0.5]
+    assert a["rhat_at_peak"] > 0.95 * a["rhat_disk_max"]
+    assert a["weight_at_peak"] < 1e-3 * a["rhat_at_peak"]
+    assert a["weight_at_peak"] <= a["weight_disk_min"] + 1e-3 * a["rhat_at_peak"] < a["weight_disk_max"]
 
 
 def test_lloyd_anchors(metrics):
