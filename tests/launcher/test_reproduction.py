@@ -183,7 +183,8 @@ def test_format_table_has_the_counts_and_one_line_per_figure(report):
     table = rep.format_table(result).splitlines()
     assert table[0].startswith("thesis reproduction: ")
     assert all(f"{n} {v}" in table[0] for v, n in result["counts"].items())
-    assert [line.split()[1] for line in table[1:]] == [c["figure"].split()[0] for c in result["claims"]]
+    labels = [f"Fig. {c['figure']} " if c["kind"] == "figure" else f"{c['figure']} " for c in result["claims"]]
+    assert len(table) == 1 + len(labels) and all(line.startswith(label) for line, label in zip(table[1:], labels))
 
 
 def test_a_verdict_outside_the_set_or_without_a_reason_is_refused(tmp_path):
