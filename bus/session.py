@@ -32,10 +32,10 @@ CONNECT_TIMEOUT_MS = 30000
 LEASE_MS = 10000
 
 
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free right now."""
+def free_port(address: str = "127.0.0.1") -> int:
+    """A TCP port on ``address`` that is free right now."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
+        sock.bind((address, 0))
         return sock.getsockname()[1]
 
 

@@ -47,13 +47,6 @@ def address_towards(endpoint: str) -> str:
         return sock.getsockname()[0]
 
 
-def free_port(address: str) -> int:
-    """A TCP port free on ``address`` right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind((address, 0))
-        return sock.getsockname()[1]
-
-
 class Worker:
     """The runs a worker serves: their processes, started and stopped on the mesh's requests."""
 
@@ -72,6 +65,7 @@ class Worker:
         """Start run ``a.run``'s router here and keep its scenario for its agents."""
         from agents import scenario as scn
         from agents.scenario import stored
+        from bus import session
         from bus.access import Link, write_private
         from launcher.runner import run_file
 
@@ -79,9 +73,9 @@ class Worker:
         s = scn.with_behaviours(scn.loads(a.scenario, f"run {a.run}'s scenario"))
         data, sha256 = stored.encode(s)
         path = write_private(run_file(a.run, f".{self.name}.scenario.pickle"), data)
-        where = f"tcp/{self.address}:{free_port(self.address)}"
+        where = f"tcp/{self.address}:{session.free_port(self.address)}"
         # Over TLS the other routers link on a port of its own; this host's agents stay on TCP.
-        linked = f"tls/{self.address}:{free_port(self.address)}" if a.tls is not None else where
+        linked = f"tls/{self.address}:{session.free_port(self.address)}" if a.tls is not None else where
         with self.lock:
             if a.run in self.runs:
                 return HostReply(ok=False, error=f"run {a.run} is already assigned to host {self.name}")

@@ -33,7 +33,7 @@ from bus.tls import Authority
 from agents import scenario as scn
 from agents.scenario import stored
 from launcher.faults import HangSchedule, expected_crashes, parented
-from launcher.host import Mesh, MeshError, address_towards, credentials, free_port as host_free_port
+from launcher.host import Mesh, MeshError, address_towards, credentials
 from launcher.netns import HOST_ROUTER_PORT, HOST_TLS_PORT, Host
 
 #: Agents connecting at once (started, liveliness token not yet seen): the router's accept
@@ -365,7 +365,7 @@ def execute(
         # Across hosts the launcher's router also listens where the other hosts reach it.
         authority = Authority(run) if tls else None
         here_at = hosts[0].address if hosts else "127.0.0.1"
-        bridge = (f"{'tls' if tls else 'tcp'}/{here_at}:{host_free_port(here_at)}" if hosts or tls else None)
+        bridge = (f"{'tls' if tls else 'tcp'}/{here_at}:{session.free_port(here_at)}" if hosts or tls else None)
         endpoint = stack.enter_context(_router(connect, settings, [bridge] if bridge else [],
                                                authority.issue("launcher", [here_at]) if authority else None))
         meshed = Mesh(stack.enter_context(session.client(mesh)), mesh) if mesh is not None else None
@@ -459,6 +459,7 @@ def execute(
             endpoints = [endpoint]
             reached = [bridge or endpoint]  # each router's endpoint as the other hosts reach it
             remote: dict[str, list[str]] = {}  # worker -> its agents (a mesh run)
+            toml = scn.to_toml_bytes(s).decode() if meshed is not None else ""  # what every worker validates
             for k, name in enumerate(extra, start=1):
                 # A router links to the ones before it: on a line or in a mesh they must be up
                 # (listening) first, or its link waits for Zenoh's retry backoff.
@@ -466,7 +467,6 @@ def execute(
                     raise RuntimeError(f"routers did not come up: {extra[k - 2]}")
                 up, *also = uplinks(topology, reached)
                 if meshed is not None:  # the worker of host k starts the run's router there
-                    toml = scn.to_toml_bytes(s).decode()
                     at = offered[k - 1].address
                     given = meshed.ask(offered[k - 1].host, "assign", AssignRouter(
                         run=run, router=name, launcher=up, credentials=credentials(link(up, name)), scenario=toml,
