@@ -11,7 +11,7 @@ from typing import Any
 from agents import behaviours
 from agents import scenario as scn
 from agents.scenario.stored import Stored, resolve
-from bus import lockstep
+from bus import channel, lockstep
 from bus.messages import Join
 
 
@@ -37,6 +37,7 @@ def core(transport: Any, s: scn.Scenario, agent: Any, kind: str, join_ns: int = 
         transport, agent.id, spec.factory(agent, s), s.seed,
         sensed=bool(spec.sensors), kind=kind, behaviour_name=spec.name, join_ns=join_ns,
         raise_at=faults.raised(s, agent.id, joined), slow=faults.slowed(s, agent.id),
+        radio_model=channel.ReceiverModel(s.radio),
     )
 
 

@@ -21,12 +21,23 @@ salted ``hash``), so every process on every machine takes the same decision. Rul
 1. not ``in_range`` -> dropped, reason ``"out_of_range"``;
 2. ``partitioned`` -> dropped, ``"partition"``;
 3. ``jammed`` (a ``jam`` fault) -> dropped, ``"jam"``;
-4. ``u_loss < loss`` -> dropped, ``"burst"`` if the link is in the Gilbert–Elliott bad state
+4. the sender's verdict on the message (``queued``, from the link's ``queue``): its queue was
+   full -> ``"queue"``; it had spent its energy budget -> ``"energy"``;
+5. ``u_loss < loss`` -> dropped, ``"burst"`` if the link is in the Gilbert–Elliott bad state
    else ``"loss"``;
-5. else delivered, ``copies = 2`` if ``u_dup < duplicate`` else 1, and
-   ``deliver_tick_offset = latency``: ticks after the earliest tick the lockstep allows (the
-   tick at which the receiver takes the decision); ``corrupt`` (a ``corrupt`` fault) when the
-   link damages what it carries (:func:`corrupted` gives the bytes that arrive).
+6. with propagation (the link carries its ``snr``): ``u_per < PER(snr, bits)`` -> ``"error"``;
+7. with collisions: ``u_col < 1 - (1 - q)^(contenders - 1)`` -> ``"collision"``;
+8. else delivered, ``copies = 2`` if ``u_dup < duplicate`` else 1, and
+   ``deliver_tick_offset = latency + queued + jitter(u_jit)``: ticks after the earliest tick
+   the lockstep allows (the tick at which the receiver takes the decision); ``corrupt`` (a
+   ``corrupt`` fault) when the link damages what it carries (:func:`corrupted` gives the bytes
+   that arrive).
+
+A message's channel conditions (SNR, contenders) are those of the tick it is decided at, the
+tick after it was sent; its wait in the sender's queue adds to its delivery tick. The models
+of rules 4, 6, 7 and the jitter are :mod:`bus.radio`'s; :class:`ReceiverModel` holds the
+receiver's share of their parameters, and with none of them configured the decisions, their
+random draws and every encoded message are exactly those of the range disk alone.
 
 The scenario's ``radio`` section (:class:`agents.scenario.Radio`) parametrizes the world side;
 this module reads it by attribute.
@@ -36,12 +47,14 @@ from __future__ import annotations
 
 import hashlib
 import math
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import msgspec
 import numpy as np
 from scipy.spatial import cKDTree
+
+from bus import radio as models
 
 if TYPE_CHECKING:  # the scenario schema, for type hints only
     from agents.scenario import Partition, Radio
@@ -51,8 +64,17 @@ PARTITION_REASON = "partition"
 LOSS_REASON = "loss"
 BURST_REASON = "burst"
 JAM_REASON = "jam"
+QUEUE_REASON = "queue"
+ENERGY_REASON = "energy"
+ERROR_REASON = "error"
+COLLISION_REASON = "collision"
 #: Every drop reason :func:`decide` can give.
-REASONS = (OUT_OF_RANGE_REASON, PARTITION_REASON, JAM_REASON, LOSS_REASON, BURST_REASON)
+REASONS = (OUT_OF_RANGE_REASON, PARTITION_REASON, JAM_REASON, LOSS_REASON, BURST_REASON,
+           QUEUE_REASON, ENERGY_REASON, ERROR_REASON, COLLISION_REASON)
+#: A message's ``queued`` verdict (:attr:`Link.queue`) when its sender's queue was full, or when
+#: the sender had spent its energy budget; a verdict >= 0 is its wait in the queue, in ticks.
+QUEUE_FULL = -1
+NO_ENERGY = -2
 
 
 class Link(msgspec.Struct, frozen=True, kw_only=True, omit_defaults=True):
@@ -61,7 +83,11 @@ class Link(msgspec.Struct, frozen=True, kw_only=True, omit_defaults=True):
     ``loss``: this tick's drop probability (Bernoulli ``p``, or the Gilbert–Elliott state's
     ``loss_good`` / ``loss_bad``); ``burst``: the link is in the GE bad state; ``latency``:
     extra ticks before delivery; ``duplicate``: probability a delivered message arrives twice;
-    ``jammed`` / ``corrupt``: a scripted fault holds on the link (module rules 3 and 5).
+    ``jammed`` / ``corrupt``: a scripted fault holds on the link (module rules 3 and 8);
+    ``snr``: the link's signal-to-noise ratio this tick (dB; None without propagation);
+    ``contenders``: the transmissions the receiver heard in the tick these were sent, all
+    senders together (0: collisions are off); ``queue``: the sender's verdict on each of its
+    messages in the row, in seq order (empty: no verdicts, every message left at once).
     Encoded without its default fields (a row is mostly in-range, lossless links).
     """
 
@@ -73,6 +99,9 @@ class Link(msgspec.Struct, frozen=True, kw_only=True, omit_defaults=True):
     duplicate: float = 0.0
     jammed: bool = False
     corrupt: bool = False
+    snr: float | None = None
+    contenders: int = 0
+    queue: tuple[int, ...] = ()
 
 
 #: The link to a sender absent from the receiver's row.
@@ -106,16 +135,73 @@ def message_entropy(run_seed: int, src: str, dst: str, seq: int) -> int:
     return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=16).digest(), "little")
 
 
-def message_uniforms(run_seed: int, src: str, dst: str, seq: int) -> tuple[float, float]:
-    """The two uniforms in [0, 1) of one (message, receiver): ``(u_loss, u_dup)``."""
-    words = np.random.SeedSequence(message_entropy(run_seed, src, dst, seq)).generate_state(2, np.uint64)
-    return float(words[0] >> np.uint64(11)) * 2.0**-53, float(words[1] >> np.uint64(11)) * 2.0**-53
+def message_uniforms(run_seed: int, src: str, dst: str, seq: int, n: int = 2) -> tuple[float, ...]:
+    """The uniforms in [0, 1) of one (message, receiver): ``(u_loss, u_dup, u_per, u_col, u_jit)``,
+    the first ``n`` of them. A SeedSequence's words do not depend on how many are asked for, so
+    the first two are the same whatever ``n``."""
+    words = np.random.SeedSequence(message_entropy(run_seed, src, dst, seq)).generate_state(n, np.uint64)
+    return tuple(float(w >> np.uint64(11)) * 2.0**-53 for w in words)
 
 
-def decide(run_seed: int, src: str, dst: str, seq: int, link: Link) -> Decision:
+class ReceiverModel:
+    """The receiver's share of the optional radio models (:mod:`bus.radio`), from the scenario's
+    ``radio`` section: the packet error curve, the collision law, the jitter, the receiver's
+    own capacity, and whether the world needs each message's size (``sizes``: the sender's
+    queue, a link's own queue or the energy ledger). None of them configured: :attr:`active`
+    is False and :func:`decide` takes exactly the range disk's decisions."""
+
+    def __init__(self, radio: Radio) -> None:
+        self.propagation = radio.propagation
+        self.collisions = radio.collisions
+        self.jitter = radio.jitter
+        capacity = radio.capacity
+        self.receive_bits = capacity.receive_bits_per_tick if capacity is not None else None
+        self.queue = capacity.queue if capacity is not None else 0
+        self.sizes = (capacity is not None or radio.energy is not None
+                      or any(o.bits_per_tick is not None for o in radio.links or ()))
+        self.active = any(m is not None for m in (self.propagation, self.collisions, self.jitter)) or self.sizes
+        self._per: dict[tuple[float, int], float] = {}
+
+    def error_rate(self, snr: float, bits: int) -> float:
+        """PER of a ``bits``-bit message at ``snr`` dB by the configured curve (rule 6)."""
+        key = (snr, bits)
+        per = self._per.get(key)
+        if per is None:  # the messages of one link and tick share it: computed once
+            p = self.propagation
+            per = float(models.packet_error_rate(p.curve, snr, max(1, bits), snr50_db=p.snr50, slope_db=p.slope,
+                                                reference_bits=p.reference_bits))
+            if len(self._per) > 4096:
+                self._per.clear()
+            self._per[key] = per
+        return per
+
+    def collision_rate(self, contenders: int) -> float:
+        """Probability that a message heard among ``contenders`` transmissions collides (rule 7)."""
+        return float(models.collision_probability(contenders, self.collisions.per_contender))
+
+    def jitter_ticks(self, u: float) -> int:
+        """Extra latency from the message's jitter uniform (0 without jitter)."""
+        j = self.jitter
+        if j is None:
+            return 0
+        return int(models.jitter_ticks(u, j.distribution, max_ticks=j.max, p=j.p))
+
+
+def message_bits(body: Any) -> int:
+    """The size of a radio message for the models: the bits of its body as JSON on the wire (8
+    per byte), from the raw body a receiver holds or the Struct a sender sends (the same bytes)."""
+    if not isinstance(body, (bytes, bytearray, memoryview, msgspec.Raw)):
+        body = msgspec.json.encode(body)
+    return 8 * len(body)
+
+
+def decide(run_seed: int, src: str, dst: str, seq: int, link: Link, bits: int = 0,
+           model: ReceiverModel | None = None, queued: int = 0) -> Decision:
     """Deliver or drop message ``seq`` of ``src`` at receiver ``dst`` over ``link`` (module rules).
 
-    A pure function of its arguments: the same in every process, any arrival order.
+    ``bits``: the message's size (for the PER); ``model``: the receiver's models (None: none);
+    ``queued``: the sender's verdict on the message (:attr:`Link.queue`). A pure function of
+    its arguments: the same in every process, any arrival order.
     """
     if not link.in_range:
         return _DROPPED[OUT_OF_RANGE_REASON]
@@ -123,12 +209,24 @@ def decide(run_seed: int, src: str, dst: str, seq: int, link: Link) -> Decision:
         return _DROPPED[PARTITION_REASON]
     if link.jammed:
         return _DROPPED[JAM_REASON]
-    if link.loss <= 0.0 and link.duplicate <= 0.0:
-        return Decision(True, None, 1, link.latency, link.corrupt)  # nothing random left to decide
-    u_loss, u_dup = message_uniforms(run_seed, src, dst, seq)
+    if queued < 0:
+        return _DROPPED[ENERGY_REASON if queued == NO_ENERGY else QUEUE_REASON]
+    if model is None or not model.active:
+        if link.loss <= 0.0 and link.duplicate <= 0.0:
+            return Decision(True, None, 1, link.latency + queued, link.corrupt)  # nothing random left to decide
+        u_loss, u_dup = message_uniforms(run_seed, src, dst, seq)
+        if u_loss < link.loss:
+            return _DROPPED[BURST_REASON if link.burst else LOSS_REASON]
+        return Decision(True, None, 2 if u_dup < link.duplicate else 1, link.latency + queued, link.corrupt)
+    u_loss, u_dup, u_per, u_col, u_jit = message_uniforms(run_seed, src, dst, seq, 5)
     if u_loss < link.loss:
         return _DROPPED[BURST_REASON if link.burst else LOSS_REASON]
-    return Decision(True, None, 2 if u_dup < link.duplicate else 1, link.latency, link.corrupt)
+    if link.snr is not None and model.propagation is not None and u_per < model.error_rate(link.snr, bits):
+        return _DROPPED[ERROR_REASON]
+    if model.collisions is not None and link.contenders > 1 and u_col < model.collision_rate(link.contenders):
+        return _DROPPED[COLLISION_REASON]
+    offset = link.latency + queued + model.jitter_ticks(u_jit)
+    return Decision(True, None, 2 if u_dup < link.duplicate else 1, offset, link.corrupt)
 
 
 def corrupted(data: bytes, run_seed: int, src: str, dst: str, seq: int) -> bytes:
@@ -243,8 +341,9 @@ class LinkTable(Mapping[str, Row]):
 
     ``table[receiver][sender]`` is the :class:`Link` (``OUT_OF_RANGE`` if not in range).
     Array form, sorted by (receiver, sender): ``src``, ``dst`` (M,) indices into ``ids``;
-    ``partitioned``, ``burst`` (M,) bool; ``loss`` (M,) float; ``latency`` and ``duplicate``
-    are the same for every link.
+    ``partitioned``, ``burst`` (M,) bool; ``loss`` (M,) float; ``latency`` (M,) int and
+    ``duplicate`` (M,) float (or one number for every link); ``snr`` (M,) dB with propagation,
+    else None; ``distance`` (M,) m.
     """
 
     def __init__(
@@ -255,14 +354,19 @@ class LinkTable(Mapping[str, Row]):
         partitioned: np.ndarray,
         loss: np.ndarray,
         burst: np.ndarray,
-        latency: int,
-        duplicate: float,
+        latency: int | np.ndarray,
+        duplicate: float | np.ndarray,
+        snr: np.ndarray | None = None,
+        distance: np.ndarray | None = None,
     ) -> None:
         self.ids = tuple(ids)
         self.index = {agent: i for i, agent in enumerate(self.ids)}
         self.src, self.dst = src, dst
         self.partitioned, self.loss, self.burst = partitioned, loss, burst
-        self.latency, self.duplicate = latency, duplicate
+        self.latency = np.broadcast_to(np.asarray(latency, dtype=np.int64), src.shape)
+        self.duplicate = np.broadcast_to(np.asarray(duplicate, dtype=float), src.shape)
+        self.snr = snr
+        self.distance = distance
         #: (M,) bool: links a scripted fault jams or corrupts this tick (:meth:`mark`).
         self.jammed = np.zeros(len(src), dtype=bool)
         self.corrupt = np.zeros(len(src), dtype=bool)
@@ -273,22 +377,29 @@ class LinkTable(Mapping[str, Row]):
         """Receiver's row (senders in range only, in ``ids`` order); KeyError for an unknown id."""
         j = self.index[receiver]
         lo, hi = self._bounds[j], self._bounds[j + 1]
-        return Row(
-            (
-                self.ids[int(self.src[m])],
-                Link(
-                    in_range=True,
-                    partitioned=bool(self.partitioned[m]),
-                    loss=float(self.loss[m]),
-                    burst=bool(self.burst[m]),
-                    latency=self.latency,
-                    duplicate=self.duplicate,
-                    jammed=bool(self.jammed[m]),
-                    corrupt=bool(self.corrupt[m]),
-                ),
-            )
-            for m in range(lo, hi)
+        return Row((self.ids[int(self.src[m])], self._link(m)) for m in range(lo, hi))
+
+    def _link(self, m: int) -> Link:
+        return Link(
+            in_range=True,
+            partitioned=bool(self.partitioned[m]),
+            loss=float(self.loss[m]),
+            burst=bool(self.burst[m]),
+            latency=int(self.latency[m]),
+            duplicate=float(self.duplicate[m]),
+            jammed=bool(self.jammed[m]),
+            corrupt=bool(self.corrupt[m]),
+            snr=None if self.snr is None else round(float(self.snr[m]), 6),
         )
+
+    def pair(self, sender: str, receiver: str) -> int | None:
+        """The array index of the link ``sender -> receiver`` (None if not in range)."""
+        i, j = self.index.get(sender), self.index.get(receiver)
+        if i is None or j is None:
+            return None
+        lo, hi = self._bounds[j], self._bounds[j + 1]
+        m = lo + int(np.searchsorted(self.src[lo:hi], i))
+        return m if m < hi and int(self.src[m]) == i else None
 
     def mark(self, jammed: np.ndarray | None = None, corrupt: np.ndarray | None = None) -> None:
         """Set the links (M,) bool, aligned with :attr:`src`) that faults jam or corrupt this tick."""
@@ -332,7 +443,8 @@ def link_table(
     labels: Sequence[Sequence[str]] | np.ndarray | None = None,
     pairs: np.ndarray | None = None,
 ) -> LinkTable:
-    """The link table of one tick from true positions (N, 2) and the radio parameters.
+    """The link table of one tick from true positions (N, 2) and the radio parameters (the
+    global ones: per-link overrides and propagation are :class:`LinkModel`'s).
 
     ``pairs`` (M, 2): the in-range (sender, receiver) pairs (:func:`in_range_pairs` if None).
     ``bad``: Gilbert–Elliott state, either (M,) bool aligned with ``pairs`` or dense (N, N)
@@ -360,48 +472,210 @@ def link_table(
     return LinkTable(ids, src, dst, partitioned, loss, burst, int(radio.latency), float(radio.duplicate))
 
 
+#: Counter streams of the world's per-link draws (:func:`bus.radio.counter_normals`).
+SHADOWING_STREAM = 1
+#: The message size the propagation cutoff is computed for (bits; 32 bytes, below every body the
+#: project sends, 43 bytes and up): a shorter one beyond it would get through more often than 1e-9.
+CUTOFF_BITS = 256
+
+
+class Overrides:
+    """The ``[[radio.links]]`` tables resolved to directed id pairs: (src, dst) -> the settings
+    that hold on that link, a later table's over an earlier one's, key by key."""
+
+    KEYS = ("loss", "latency", "duplicate", "bits_per_tick")
+
+    def __init__(self, links: Sequence[Any]) -> None:
+        self.by_pair: dict[tuple[str, str], dict[str, Any]] = {}
+        for override in links:
+            settings = {k: getattr(override, k) for k in self.KEYS if getattr(override, k) is not None}
+            for a in override.src:
+                for b in override.dst:
+                    for pair in ((a, b), (b, a)) if override.symmetric else ((a, b),):
+                        if pair[0] != pair[1]:
+                            self.by_pair.setdefault(pair, {}).update(settings)
+
+    def bits_per_tick(self, src: str, dst: str) -> int | None:
+        """A link's own capacity (None: only its sender's)."""
+        return self.by_pair.get((src, dst), {}).get("bits_per_tick")
+
+
 class LinkModel:
     """The world's link state across ticks: call :meth:`step` once per tick, in tick order.
 
-    Holds the Gilbert–Elliott state of each directed in-range link, keyed by the pair of agent
-    ids (each id gets a number the first time it is seen, never reused), so agents may join and
-    leave between ticks. ``rng`` is the world's generator (its draws depend only on the
-    positions and the agent set, so they are reproducible).
+    Holds the Gilbert–Elliott state and the shadowing of each directed in-range link, keyed by
+    the pair of agent ids (each id gets a number the first time it is seen, never reused), so
+    agents may join and leave between ticks. ``rng`` is the world's generator (its draws depend
+    only on the positions and the agent set, so they are reproducible); shadowing is drawn from
+    counters instead (:func:`bus.radio.counter_normals` of the run seed, the link and the tick),
+    so a link's series does not depend on any other link. A link out of range for g ticks
+    resumes its Gauss–Markov series exactly, correlation ``rho^g``.
+
+    With ``[radio.propagation]`` each link carries its SNR (dB): path loss at its length,
+    minus its shadowing, minus ``wall_loss`` for each obstacle it passes through (``walls(a, b)``:
+    how many, for segments (M, 2) -> (M, 2); the world gives
+    :func:`agents.localization.occlusion.obstacles_crossed` over ``sensors.occluders``), and links are in range
+    up to ``min(radio.range, cutoff)`` (:func:`bus.radio.cutoff_distance`). ``[[radio.links]]``
+    overrides the loss model, latency and duplication of the links they name.
     """
 
-    def __init__(self, radio: Radio, dt: float, rng: np.random.Generator) -> None:
+    def __init__(self, radio: Radio, dt: float, rng: np.random.Generator, seed: int = 0,
+                 walls: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> None:
         self.radio = radio
         self.dt = float(dt)
         self.rng = rng
-        self._ge = _loss_model(radio.loss) == "gilbert_elliott"
+        self.seed = int(seed)
+        self.overrides = Overrides(radio.links or ())
+        self._ge = _loss_model(radio.loss) == "gilbert_elliott" or any(
+            _loss_model(o.get("loss")) == "gilbert_elliott" for o in self.overrides.by_pair.values() if "loss" in o)
         self._number: dict[str, int] = {}
         self._codes = np.empty(0, dtype=np.int64)  # in-range pairs of the last tick, (i << 32) | j
         self._bad = np.empty(0, dtype=bool)
+        prop = radio.propagation
+        self.range = float(radio.range)
+        self._walls = walls if prop is not None and prop.wall_loss > 0 else None
+        if prop is not None:
+            self.tx_dbm = 10.0 * math.log10(prop.tx_power)
+            self.range = min(self.range, _cutoff(prop, self.tx_dbm))
+            self.rho = radio_rho(prop, self.dt)
+        # shadowing of the links seen so far: code -> (tick last drawn, value in dB)
+        self._shadow_codes = np.empty(0, dtype=np.int64)
+        self._shadow_tick = np.empty(0, dtype=np.int64)
+        self._shadow = np.empty(0, dtype=float)
+
+    def numbers(self, ids: Sequence[str]) -> np.ndarray:
+        """Each agent's link number (given at its first sight, never reused): (N,) int64."""
+        for agent in ids:
+            self._number.setdefault(agent, len(self._number))
+        return np.array([self._number[a] for a in ids], dtype=np.int64)
 
     def step(self, tick: int, ids: Sequence[str], positions: np.ndarray) -> LinkTable:
         """Advance the link state to ``tick`` and return its link table for the agents ``ids``
         at their true positions (N, 2)."""
         ids = tuple(ids)
-        pairs = in_range_pairs(positions, self.radio.range)
-        bad = None
-        if self._ge:
-            for agent in ids:
-                self._number.setdefault(agent, len(self._number))
-            number = np.array([self._number[a] for a in ids], dtype=np.int64)
-            codes = (number[pairs[:, 0]] << 32) | number[pairs[:, 1]]
-            position = np.searchsorted(self._codes, codes)
-            known = position < len(self._codes)
-            known[known] = self._codes[position[known]] == codes[known]
-            was_bad = np.zeros(len(codes), dtype=bool)
-            was_bad[known] = self._bad[position[known]]
-            loss = self.radio.loss
-            u = self.rng.random(len(codes))
-            bad = np.where(
-                known,
-                _transition(was_bad, u, loss.p_gb, loss.p_bg),
-                u < stationary_bad(loss.p_gb, loss.p_bg),
-            )
-            order = np.argsort(codes, kind="stable")
-            self._codes, self._bad = codes[order], bad[order]
+        positions = np.asarray(positions, dtype=float).reshape(-1, 2)
+        pairs = in_range_pairs(positions, self.range)
+        number = self.numbers(ids)
+        codes = (number[pairs[:, 0]] << 32) | number[pairs[:, 1]]
         labels = partition_labels(self.radio.partitions, ids, tick, self.dt)
-        return link_table(positions, ids, self.radio, bad=bad, labels=labels, pairs=pairs)
+        params = self._link_params(ids, pairs)
+        bad = self._step_ge(codes, params) if self._ge else None
+        table = link_table(positions, ids, self.radio, bad=bad, labels=labels, pairs=pairs)
+        if params is not None:
+            self._apply(table, params, bad)
+        table.distance = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
+        if self.radio.propagation is not None:
+            table.snr = self._snr(tick, table, number, positions)
+        return table
+
+    # -- per-link overrides
+
+    def _link_params(self, ids: tuple[str, ...], pairs: np.ndarray) -> dict[str, Any] | None:
+        """Per pair (M,): the loss model, latency and duplication that hold on it, where an
+        override names it (None: no override names any link)."""
+        if not self.overrides.by_pair:
+            return None
+        found = [(m, self.overrides.by_pair.get((ids[int(i)], ids[int(j)])))
+                 for m, (i, j) in enumerate(pairs.tolist())]
+        found = [(m, o) for m, o in found if o]
+        return {"rows": found} if found else None
+
+    def _step_ge(self, codes: np.ndarray, params: dict[str, Any] | None) -> np.ndarray:
+        """One tick of every in-range link's Gilbert–Elliott chain (its own parameters where an
+        override gives it a GE model of its own); a link entering range starts stationary."""
+        if params is not None:
+            params["loss_by_m"] = {m: o["loss"] for m, o in params["rows"] if "loss" in o}
+        p_gb = np.zeros(len(codes))
+        p_bg = np.zeros(len(codes))
+        if _loss_model(self.radio.loss) == "gilbert_elliott":
+            p_gb[:], p_bg[:] = self.radio.loss.p_gb, self.radio.loss.p_bg
+        if params is not None:
+            for m, loss in params["loss_by_m"].items():
+                ge = _loss_model(loss) == "gilbert_elliott"
+                p_gb[m], p_bg[m] = (loss.p_gb, loss.p_bg) if ge else (0.0, 0.0)
+        position = np.searchsorted(self._codes, codes)
+        known = position < len(self._codes)
+        known[known] = self._codes[position[known]] == codes[known]
+        was_bad = np.zeros(len(codes), dtype=bool)
+        was_bad[known] = self._bad[position[known]]
+        u = self.rng.random(len(codes))
+        total = p_gb + p_bg
+        stationary = np.divide(p_gb, total, out=np.zeros(len(codes)), where=total > 0)
+        bad = np.where(known, _transition(was_bad, u, p_gb, p_bg), u < stationary)
+        order = np.argsort(codes, kind="stable")
+        self._codes, self._bad = codes[order], bad[order]
+        return bad
+
+    def _apply(self, table: LinkTable, params: dict[str, Any], bad: np.ndarray | None) -> None:
+        """Write the overrides' loss, latency and duplication into ``table``'s arrays."""
+        latency = np.array(table.latency)
+        duplicate = np.array(table.duplicate)
+        loss, burst = table.loss.copy(), table.burst.copy()
+        for m, o in params["rows"]:
+            if "loss" in o:
+                model = _loss_model(o["loss"])
+                if model == "gilbert_elliott":
+                    burst[m] = bool(bad[m]) if bad is not None else False
+                    loss[m] = o["loss"].loss_bad if burst[m] else o["loss"].loss_good
+                else:
+                    burst[m] = False
+                    loss[m] = float(o["loss"].p) if model == "bernoulli" else 0.0
+            if "latency" in o:
+                latency[m] = o["latency"]
+            if "duplicate" in o:
+                duplicate[m] = o["duplicate"]
+        table.loss, table.burst, table.latency, table.duplicate = loss, burst, latency, duplicate
+
+    # -- propagation
+
+    def _snr(self, tick: int, table: LinkTable, number: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        """Each link's SNR (dB) this tick (class docstring)."""
+        prop = self.radio.propagation
+        a, b = number[table.src], number[table.dst]
+        if prop.reciprocal:
+            a, b = np.minimum(a, b), np.maximum(a, b)
+        shadow = self._shadowing(tick, (a << 32) | b) if prop.shadowing > 0 else 0.0
+        walls = 0.0
+        if self._walls is not None:
+            walls = prop.wall_loss * self._walls(positions[table.src], positions[table.dst])
+        return models.snr_db(table.distance, self.tx_dbm, prop.exponent, prop.reference_loss,
+                            prop.reference_distance, prop.noise_floor, shadow, walls)
+
+    def _shadowing(self, tick: int, codes: np.ndarray) -> np.ndarray:
+        """The Gauss–Markov shadowing (dB) of the links ``codes`` (M,) at ``tick``."""
+        prop = self.radio.propagation
+        w = models.counter_normals(self.seed, codes.astype(np.uint64), tick, SHADOWING_STREAM)
+        unique, first = np.unique(codes, return_index=True)  # a reciprocal link appears twice
+        position = np.searchsorted(self._shadow_codes, unique)
+        known = position < len(self._shadow_codes)
+        known[known] = self._shadow_codes[position[known]] == unique[known]
+        previous = np.full(len(unique), np.nan)
+        gap = np.ones(len(unique))
+        previous[known] = self._shadow[position[known]]
+        gap[known] = tick - self._shadow_tick[position[known]]
+        rho = self.rho ** gap
+        # one Gauss–Markov step of g ticks: correlation rho^g, the variance kept (a link seen for
+        # the first time draws from the stationary law: its previous value is NaN)
+        value = np.where(np.isnan(previous), prop.shadowing * w[first],
+                         rho * np.nan_to_num(previous) + prop.shadowing * np.sqrt(1.0 - rho * rho) * w[first])
+        # keep every link ever seen: one that leaves range resumes its series when it returns
+        keep = ~np.isin(self._shadow_codes, unique)
+        self._shadow_codes = np.concatenate([self._shadow_codes[keep], unique])
+        self._shadow_tick = np.concatenate([self._shadow_tick[keep], np.full(len(unique), tick, dtype=np.int64)])
+        self._shadow = np.concatenate([self._shadow[keep], value])
+        order = np.argsort(self._shadow_codes, kind="stable")
+        self._shadow_codes, self._shadow_tick, self._shadow = (
+            self._shadow_codes[order], self._shadow_tick[order], self._shadow[order])
+        return value[np.searchsorted(unique, codes)]
+
+
+def _cutoff(prop: Any, tx_dbm: float) -> float:
+    """The distance beyond which no message gets through (:func:`bus.radio.cutoff_distance`)."""
+    return models.cutoff_distance(prop.curve, tx_dbm, prop.exponent, prop.reference_loss, prop.reference_distance,
+                                 prop.noise_floor, prop.shadowing, CUTOFF_BITS, snr50_db=prop.snr50,
+                                 slope_db=prop.slope, reference_bits=prop.reference_bits)
+
+
+def radio_rho(prop: Any, dt: float) -> float:
+    """One tick's correlation of the shadowing, ``exp(-dt / decorrelation)``."""
+    return models.shadowing_correlation(dt, prop.decorrelation)

@@ -71,7 +71,7 @@ HOST_VERBS = ("capacity", "assign", "start", "release")
 #: Who publishes which ``control/<verb>``: the ACL lets no one else.
 CONTROL_VERBS = {
     "launcher": ("stop", "exited"),
-    "world": ("end", "crashed", "stalled", "refused", "quiet", "rejected", "fault", "killed"),
+    "world": ("end", "crashed", "stalled", "refused", "quiet", "rejected", "fault", "killed", "energy"),
 }
 
 _VALID = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")

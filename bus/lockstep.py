@@ -33,7 +33,7 @@ from typing import Any, Protocol
 import msgspec
 import numpy as np
 
-from bus import channel, keys
+from bus import channel, keys, radio
 from bus.channel import Decision, Link
 from bus.transport import reject_counted
 from bus.messages import (
@@ -66,12 +66,22 @@ def rng(run_seed: int, name: str) -> np.random.Generator:
 
 
 class RadioInbox:
-    """A receiver's radio messages: waiting for a decision, then held until their deliver tick."""
+    """A receiver's radio messages: waiting for a decision, then held until their deliver tick.
 
-    def __init__(self, me: str) -> None:
+    ``model``: the receiver's radio models (:class:`bus.channel.ReceiverModel`; None: the range
+    disk's rules only). With an ordered jitter a link never reorders: a message is held at
+    least until the one before it from the same sender; with a receive capacity the messages
+    let through queue for it in canonical order (one full -> dropped, reason ``queue``).
+    """
+
+    def __init__(self, me: str, model: channel.ReceiverModel | None = None) -> None:
         self.me = me
+        self.model = model if model is not None and model.active else None
         self._waiting: dict[tuple[str, int], Radio] = {}
         self._held: list[tuple[int, str, int, int, Radio]] = []
+        self._last_at: dict[str, int] = {}  # per sender, the latest deliver tick so far (ordered jitter)
+        receive = self.model.receive_bits if self.model is not None else None
+        self._receive = radio.SenderQueue(receive, self.model.queue) if receive is not None else None
 
     def add(self, message: Radio) -> None:
         """File one transmission as it comes off the wire (any order; own ones are ignored)."""
@@ -93,25 +103,44 @@ class RadioInbox:
         tick: int,
         wanted: Sequence[tuple[str, int]],
         row: Mapping[str, Link],
-        decide: Callable[[str, str, int, Link], Decision],
+        decide: Callable[..., Decision],
         damage: Callable[[Radio], Radio] | None = None,
     ) -> tuple[list[tuple[str, int, int, int]], list[tuple[str, int, str]]]:
         """Take the channel decision for each ``wanted`` transmission, in (src, seq) order.
 
-        ``decide(src, dst, seq, link)`` is the channel model; ``row`` the receiver's links (a
-        sender not in it is out of range). ``damage(message)``: what a corrupting link delivers
-        instead. Returns ``(delivered, dropped)`` as in :class:`bus.messages.ChannelReport`.
-        Requires :meth:`missing` to be 0.
+        ``decide(src, dst, seq, link[, bits, model, queued])`` is the channel model
+        (:func:`bus.channel.decide`'s arguments after the run seed; the last three only with
+        radio models, :attr:`model`); ``row`` the receiver's
+        links (a sender not in it is out of range; a link's ``queue`` holds the sender's
+        verdicts on its messages in seq order). ``damage(message)``: what a corrupting link
+        delivers instead. Returns ``(delivered, dropped)`` as in
+        :class:`bus.messages.ChannelReport`. Requires :meth:`missing` to be 0.
         """
         delivered: list[tuple[str, int, int, int]] = []
         dropped: list[tuple[str, int, str]] = []
+        model = self.model
+        nth: dict[str, int] = {}
+        ordered = model is not None and model.jitter is not None and model.jitter.ordered
         for src, seq in sorted(tuple(w) for w in wanted):
             message = self._waiting.pop((src, seq))
-            decision = decide(src, self.me, seq, row.get(src, channel.OUT_OF_RANGE))
+            link = row.get(src, channel.OUT_OF_RANGE)
+            k = nth[src] = nth.get(src, -1) + 1
+            queued = link.queue[k] if k < len(link.queue) else 0
+            bits = channel.message_bits(message.body) if model is not None else 0
+            decision = decide(src, self.me, seq, link) if model is None else decide(src, self.me, seq, link, bits, model, queued)
             if decision.delivered:
+                at = tick + decision.deliver_tick_offset
+                if self._receive is not None:
+                    wait = self._receive.offer(tick, [bits * decision.copies or 8])[0]
+                    if wait < 0:
+                        dropped.append((src, seq, channel.QUEUE_REASON))
+                        continue
+                    at += wait
+                if ordered:
+                    at = max(at, self._last_at.get(src, at))
+                    self._last_at[src] = at
                 if decision.corrupt and damage is not None:
                     message = damage(message)
-                at = tick + decision.deliver_tick_offset
                 delivered.append((src, seq, decision.copies, at))
                 for copy in range(decision.copies):
                     self._held.append((at, src, seq, copy, message))
@@ -189,7 +218,8 @@ class AgentCore:
 
     def __init__(self, transport: Any, me: str, behaviour: Behaviour, run_seed: int, *, sensed: bool,
                  kind: str, behaviour_name: str = "", join_ns: int = 0,
-                 raise_at: Mapping[int, str] | None = None, slow: Mapping[int, float] | None = None) -> None:
+                 raise_at: Mapping[int, str] | None = None, slow: Mapping[int, float] | None = None,
+                 radio_model: channel.ReceiverModel | None = None) -> None:
         self.transport = transport
         self.me = me
         self.behaviour = behaviour
@@ -197,7 +227,9 @@ class AgentCore:
         self.sensed = sensed
         self.kind = kind
         self.behaviour_name = behaviour_name
-        self.inbox = RadioInbox(me)
+        self.inbox = RadioInbox(me, radio_model)
+        #: Whether this agent's Done lists the size of each transmission (the world's queue or energy models).
+        self.sizes = radio_model is not None and radio_model.sizes
         self.senses: dict[int, Sense] = {}
         self.rows: dict[int, Links] = {}
         self.seq = -1
@@ -318,8 +350,9 @@ class AgentCore:
             ran = True
         return ran
 
-    def _decide(self, src: str, dst: str, seq: int, link: Link) -> Decision:
-        return channel.decide(self.run_seed, src, dst, seq, link)
+    def _decide(self, src: str, dst: str, seq: int, link: Link, bits: int = 0,
+                model: channel.ReceiverModel | None = None, queued: int = 0) -> Decision:
+        return channel.decide(self.run_seed, src, dst, seq, link, bits, model, queued)
 
     def _damage(self, message: Radio) -> Radio:
         data = channel.corrupted(bytes(message.body), self.run_seed, message.src, self.me, message.seq)
@@ -359,10 +392,13 @@ class AgentCore:
             t.publish(keys.EVENT, me, Event(sim_ns=sim_ns, tick=tick, agent=me, kind="exception", data=exception_record(exc)))
             raise AgentCrashed(f"{me}: {type(exc).__name__} at tick {tick}: {exc}") from exc
         sent: list[tuple[int, str]] = []
+        bits: list[int] = []
         for dst, body in result.transmit:
             self.seq += 1
             t.publish_key(keys.radio(t.run, me, dst), Radio(sim_ns=sim_ns, src=me, seq=self.seq, tick=tick, dst=dst, body=body))
             sent.append((self.seq, dst))
+            if self.sizes:
+                bits.append(channel.message_bits(body))
         for kind, data in result.events:
             t.publish(keys.EVENT, me, Event(sim_ns=sim_ns, tick=tick, agent=me, kind=kind, data=data))
         spawn = []
@@ -376,7 +412,8 @@ class AgentCore:
         if tick in self.slow:
             time.sleep(self.slow[tick])  # a ``slow`` fault: late by the wall clock, nothing else
         self.answer = Done(sim_ns=sim_ns, tick=tick, agent=me, actuation=actuation, sent=sent, wake=wake, spawn=spawn,
-                           leave=bool(result.leave) and not final, idle=bool(result.idle), state=result.state)
+                           leave=bool(result.leave) and not final, idle=bool(result.idle), state=result.state,
+                           bits=bits if self.sizes else msgspec.UNSET)
         t.publish(keys.DONE, me, self.answer)
         self.last_ns = sim_ns
         self.tick = tick + 1

@@ -165,7 +165,9 @@ class Done(msgspec.Struct, frozen=True):
     ``[seq, dst]``; ``wake`` is the next tick at which it wants to be woken — its own timer or a
     delayed message falling due (``None``: neither); ``spawn`` the agents it starts, joining at
     the next tick; ``leave`` that it is finished (it leaves after this tick); ``state`` its
-    estimate of itself at this tick (:class:`State`), if its behaviour gave one.
+    estimate of itself at this tick (:class:`State`), if its behaviour gave one; ``bits`` the
+    size of each transmission of ``sent`` (:func:`bus.channel.message_bits`), only when the
+    scenario's radio queues or meters them (absent from the message otherwise).
 
     The state rides here rather than on ``state/<agent>`` (recordings made before hold it there;
     the readers take both, :func:`carried_state`): one message out per agent and tick, where a
@@ -182,6 +184,7 @@ class Done(msgspec.Struct, frozen=True):
     leave: bool = False
     idle: bool = False
     state: State | None = None
+    bits: list[int] | msgspec.UnsetType = msgspec.UNSET
 
 
 class Join(msgspec.Struct, frozen=True):
@@ -342,12 +345,15 @@ class Stats(msgspec.Struct, frozen=True):
     """``stats/<process>``: what a process published, by full key, sent just before it exits.
 
     ``malformed`` counts inbound messages it could not decode (counted, logged, dropped).
+    ``energy`` (the world's, with ``[radio.energy]``): each agent's radio ledger, ``tx`` and
+    ``rx`` (J), ``bits_tx``, ``bits_rx``, ``depleted`` (the tick it ran out at, or None).
     """
 
     sim_ns: int
     process: str
     published: dict[str, int]
     malformed: int = 0
+    energy: dict[str, dict[str, float | int | None]] | msgspec.UnsetType = msgspec.UNSET
 
 
 class Control(msgspec.Struct, frozen=True):

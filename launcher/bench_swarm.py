@@ -123,9 +123,24 @@ class SteadyWindow:
                 "cpu_us_per_beacon_tick": 1e6 * spent.get("beacons", 0.0) / ticks / max(1, len(self.beacons))}
 
 
+def with_propagation(s: scn.Scenario) -> scn.Scenario:
+    """``s`` with log-distance path loss and 4 dB of shadowing (1 s decorrelation) inside the
+    range disk: the logistic PER's 50 % point at 0.8 x the disk's range for a 1024-bit message,
+    links capped at the disk's range, so both runs have the same links and the ratio of their RTF
+    is the models' cost (``bus.radio``)."""
+    import msgspec
+
+    # SNR(0.8 RANGE_M) = 0 dBm - PL(d0) - 30 log10(0.8 RANGE_M / d0) + 95 dB = snr50 (1 mW, noise -95 dBm, n = 3)
+    d0 = 0.1
+    prop = scn.Propagation(tx_power=1.0, exponent=3.0, reference_distance=d0, noise_floor=-95.0, shadowing=4.0,
+                           decorrelation=1.0)
+    prop = msgspec.structs.replace(prop, reference_loss=95.0 - 30.0 * math.log10(0.8 * RANGE_M / d0) - prop.snr50)
+    return msgspec.structs.replace(s, radio=msgspec.structs.replace(s.radio, propagation=prop))
+
+
 def run(quick: bool = False, agents: int = 100, routers: int | None = None, inproc: bool = False,
         duration: float | None = None, access: bool = True, hosts: int | None = None,
-        topologies: Sequence[str] = ("star",), tls: bool = False) -> dict[str, Any]:
+        topologies: Sequence[str] = ("star",), tls: bool = False, propagation: bool = False) -> dict[str, Any]:
     """Run the swarm benchmark; ``quick``: 12 agents, 2 simulated seconds, short recorder check.
 
     ``routers``: Zenoh routers for the run (``runner.execute``'s default when None). ``inproc``:
@@ -137,7 +152,8 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
     (:mod:`launcher.netns`, root), once per router topology in ``topologies``
     (:data:`launcher.runner.TOPOLOGIES`), and report each one's RTF, the CPU of its routers per
     tick, its start-up and whether its digest is the same; ``tls``: each once more with the
-    routers' links over mutual TLS (:mod:`bus.tls`)."""
+    routers' links over mutual TLS (:mod:`bus.tls`). ``propagation``: then once more with path
+    loss and shadowing instead of the range disk (:func:`with_propagation`), RTF side by side."""
     from launcher import netns, runner
     from launcher.errors import UsageError
 
@@ -199,6 +215,15 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
                                           on_phase=shown.phase)
             result["open"] = {"rtf": open_run.rtf, "wall_s": open_run.wall_s, "alive_s": open_run.alive_s, "stopped": open_run.stopped}
             result["access_rtf_ratio"] = outcome.rtf / open_run.rtf if open_run.rtf > 0 else float("nan")
+        if propagation:
+            with run_progress(s.dt, f"bench swarm: {result['agents']} agent processes, path loss + shadowing") as shown:
+                lossy = runner.execute(with_propagation(s), Path(tmp) / "propagation.mcap", routers=routers, progress=shown,
+                                       on_phase=shown.phase)
+            from recordings import inspect as inspect_
+
+            radio = inspect_.summarize(Path(tmp) / "propagation.mcap")["radio"]
+            result["propagation"] = {"rtf": lossy.rtf, "wall_s": lossy.wall_s, "stopped": lossy.stopped, "radio": radio}
+            result["propagation_rtf_ratio"] = lossy.rtf / outcome.rtf if outcome.rtf > 0 else float("nan")
         if hosts is not None:
             from recordings.digest import digest
 
@@ -277,6 +302,12 @@ def format_table(result: dict[str, Any]) -> str:
     if isinstance(opened, dict):
         rows.append(("without authentication and ACL: real-time factor",
                      f"{fmt(opened.get('rtf'))}   (with them {fmt(result.get('access_rtf_ratio'))}x that, target >= 0.95)"))
+    lossy = result.get("propagation")
+    if isinstance(lossy, dict):
+        dropped = ", ".join(f"{k} {n}" for k, n in lossy["radio"]["dropped"].items()) or "none"
+        rows.append(("path loss + shadowing: real-time factor",
+                     f"{fmt(lossy.get('rtf'))}   ({fmt(result.get('propagation_rtf_ratio'))}x the range disk's, target >= 0.90; "
+                     f"radio delivered {lossy['radio']['delivered']} of {lossy['radio']['sent']} sent, dropped: {dropped})"))
     for spread in result.get("hosts") or []:
         steady = spread.get("steady") or {}
         where = f"across {spread['hosts']} hosts, {spread['topology']}" + (", TLS" if spread.get("tls") else "")

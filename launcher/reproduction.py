@@ -60,9 +60,11 @@ QUICK_OPTIONS: dict[str, dict] = {
 }
 
 #: Sizes of the section claims' direct computations (``options["sections"]``): the quadrotor's
-#: Monte Carlo runs, and the J(s) trade-off curve's weights w2 and ascent steps.
-FULL_OPTIONS["sections"] = {"quadrotor_runs": 300, "omega2": [0.0, 0.5, 1.0, 2.0, 4.0, 8.0], "ascent_steps": 120}
-QUICK_OPTIONS["sections"] = {"quadrotor_runs": 30, "omega2": [0.0, 1.0, 4.0], "ascent_steps": 40}
+#: Monte Carlo runs, the J(s) trade-off curve's weights w2 and ascent steps, and the exploration
+#: iterations on the uniform and the density-adaptive tessellations (§5.4).
+FULL_OPTIONS["sections"] = {"quadrotor_runs": 300, "omega2": [0.0, 0.5, 1.0, 2.0, 4.0, 8.0], "ascent_steps": 120,
+                            "explore_iterations": 1000}
+QUICK_OPTIONS["sections"] = {"quadrotor_runs": 30, "omega2": [0.0, 1.0, 4.0], "ascent_steps": 40, "explore_iterations": 600}
 #: App. A's trade-off set-up (tests/agents/coverage/test_tradeoff.py): four robots, base (0, 0),
 #: an energy model whose distance term matters on the unit square (relays beat hops > 0.28 m),
 #: and faster motion than the thesis's 0.02 m per step so the ascents settle in ~100 steps.
@@ -1197,6 +1199,68 @@ def _jpatterns(n: dict) -> Finding:
                    f"{'yes' if lowest_u else 'no'}; means within 10 %: {'yes' if means_close else 'no'}")
 
 
+def _madaptive(ctx: Context) -> dict:
+    from agents.coverage import params as P
+    from agents.coverage.adaptive import VisitModel, adaptive_tessellation, explore, visit_rank_correlation
+    from agents.coverage.density import thesis_density
+    from agents.coverage.robot import CoverageContext
+    from agents.coverage.space import MissionSpace, grid
+    from agents.coverage.voronoi import tessellate
+
+    square = MissionSpace.unit_square()
+    g = grid(square, P.DEFAULT.grid_spacing)
+    iterations = ctx.options["sections"]["explore_iterations"]
+    uniform = tessellate(g, P.DEFAULT.exploration.cells, np.random.default_rng(ctx.seed), P.DEFAULT.exploration.lloyd_iterations)
+    out: dict = {"iterations": iterations, "cells": P.DEFAULT.exploration.cells}
+    runs = {"uniform": {s: explore(CoverageContext(square, g, uniform, P.DEFAULT, s), thesis_density, P.EXPLORATION_START, iterations)
+                        for s in ("F2", "F3")}}
+    # Sec. 5.4.2's two phases: the adaptive cells come from the R-hat the uniform F3 run sensed
+    adaptive = adaptive_tessellation(g, P.DEFAULT.exploration.cells, np.random.default_rng(ctx.seed), runs["uniform"]["F3"].rhat)
+    runs["adaptive"] = {s: explore(CoverageContext(square, g, adaptive, P.DEFAULT, s), thesis_density, P.EXPLORATION_START, iterations)
+                        for s in ("F2", "F3")}
+    for name, tess in (("uniform", uniform), ("adaptive", adaptive)):
+        out[name] = {s: {"rank_per_area": visit_rank_correlation(r.visits, tess, thesis_density),
+                         "all_visited_at": r.all_visited_at} for s, r in runs[name].items()}
+    memoryless = explore(CoverageContext(square, g, uniform, P.DEFAULT, "F2"), thesis_density, P.EXPLORATION_START, iterations,
+                         VisitModel())
+    out["memoryless_cells_visited"] = int(np.count_nonzero(memoryless.visits))
+    return out
+
+
+def _jadaptive(n: dict) -> Finding:
+    u, a = n["uniform"], n["adaptive"]
+    ours = (f"{n['cells']} cells, {n['iterations']} iterations; rank correlation of visits per unit area with R: "
+            + "; ".join(f"{s} uniform {u[s]['rank_per_area']:.2f} -> adaptive {a[s]['rank_per_area']:.2f}" for s in ("F2", "F3"))
+            + "; every cell visited at " + ", ".join(f"{s} {u[s]['all_visited_at']} -> {a[s]['all_visited_at']}" for s in ("F2", "F3"))
+            + f"; a robot without memory (Example 5.4.1, P_v ~ N) visits {n['memoryless_cells_visited']} of {n['cells']} cells")
+    better = all(a[s]["rank_per_area"] > u[s]["rank_per_area"] and a[s]["all_visited_at"] is not None for s in ("F2", "F3"))
+    if better:
+        return Finding("reproduced", ours, "test: on the density-adaptive tessellation (cell area ~ R-hat^-1, Gersho's law) "
+                       "peaks get more visits per unit area than on the uniform one, for F2 and F3, and every cell is still "
+                       "visited; much of it is the smaller cells at the peaks, not the robot's choice. Example 5.4.1's "
+                       "memoryless Gaussian visit model does not explore: its interest ignores which cells were visited "
+                       "(Prop. 5.4.1's Eq. 45 needs 1 - P_v = 1 on unvisited cells)")
+    return Finding("differs", ours, "the adaptive tessellation does not raise the visits per unit area at the peaks for both strategies")
+
+
+def _mresidual(ctx: Context) -> dict:
+    mixed = ctx.cov["mixed"]
+    return {k: mixed[k] for k in ("F_residual_robots", "F_residual_controller", "F_residual_controller_over_greedy",
+                                      "controller_iterations", "controller_converged", "F_residual_greedy_then_controller")}
+
+
+def _jresidual(n: dict) -> Finding:
+    ours = (f"F on the residual R-hat (1 - C_static): greedy placement {n['F_residual_robots']:.5f}; the distributed "
+            f"gradient controller from the peak sites {n['F_residual_controller']:.5f} ({n['F_residual_controller_over_greedy']:.3f} "
+            f"of greedy, {n['controller_iterations']} iterations, converged: {n['controller_converged']}); greedy then the "
+            f"controller {n['F_residual_greedy_then_controller']:.5f}")
+    if n["F_residual_controller_over_greedy"] >= 0.99 and n["F_residual_greedy_then_controller"] >= n["F_residual_robots"]:
+        return Finding("reproduced", ours, "test: robots that only know their neighbours (Eq. 37 on the residual density) reach "
+                       ">= 99 % of the centralized greedy placement, and improve on it when started there (the thesis "
+                       "states the scheme, Sec. 5.5.2, with no ch. 6 result to compare)")
+    return Finding("differs", ours, "the distributed controller falls more than 1 % short of greedy placement")
+
+
 L = "localization/"
 D = "deployment/"
 C = "coverage/"
@@ -1281,6 +1345,10 @@ SECTION_CLAIMS: tuple[Claim, ...] = (
           "detection F for communication energy.", _mtradeoff, _jtradeoff),
     Claim("§4.3.1", "4.3.1", "Example 4.3.1: the triangle pattern needs the minimum beacon density to give every point three "
           "beacons within d_max, and is the minimum-uncertainty pattern.", _mpatterns, _jpatterns),
+    Claim("§5.4", "5.4", "Exploration over a shared tessellation (Eqs. 41-47); Example 5.4.1: P_v ~ N(mu, sigma), central "
+          "points examined more often; the partition approximates R where not yet visited.", _madaptive, _jadaptive),
+    Claim("§5.5.2", "5.5.2", "Mixed networks: static sensors on the highly informative region, robots cover the rest of "
+          "the mission space.", _mresidual, _jresidual),
 )
 
 

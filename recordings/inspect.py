@@ -20,7 +20,7 @@ from typing import Any
 
 import msgspec
 
-from bus import keys, messages
+from bus import channel, keys, messages
 from bus.codec import decoder
 from recordings import coverage, deployment, reader
 from recordings.digest import RESENT, digest_of
@@ -52,6 +52,43 @@ def _per_robot(states: dict[tuple[str, int], list[float]], truths: dict[tuple[st
     return out
 
 
+class LinkTally:
+    """One directed link's record: the transmissions decided on it, delivered or dropped (by
+    reason), their bits, and the latency of the delivered ones (deliver tick - tick sent)."""
+
+    def __init__(self) -> None:
+        self.decided = self.delivered = self.bits = 0
+        self.latency = 0
+        self.dropped: Counter[str] = Counter()
+
+    def _count(self, sent: tuple[int, int] | None) -> None:
+        self.decided += 1
+        if sent is not None:
+            self.bits += sent[1]
+
+    def deliver(self, sent: tuple[int, int] | None, deliver_tick: int) -> None:
+        self._count(sent)
+        self.delivered += 1
+        if sent is not None:
+            self.latency += deliver_tick - sent[0]
+
+    def drop(self, sent: tuple[int, int] | None, reason: str) -> None:
+        self._count(sent)
+        self.dropped[reason] += 1
+
+    def result(self) -> dict[str, Any]:
+        return {"sent": self.decided, "delivered": self.delivered, "dropped": dict(sorted(self.dropped.items())),
+                "mean_latency": self.latency / self.delivered if self.delivered else None, "bits": self.bits}
+
+
+def energy_section(ledger: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The ``energy`` section from the world's ledger (``Stats.energy``): per agent, and totals."""
+    if ledger is None:
+        return None
+    return {"agents": ledger, "tx": sum(a["tx"] for a in ledger.values()), "rx": sum(a["rx"] for a in ledger.values()),
+            "depleted": sorted(a for a, e in ledger.items() if e.get("depleted") is not None)}
+
+
 def summarize(path: Path) -> dict[str, Any]:
     """The summary of the recording at ``path`` (see the module docstring); JSON-ready."""
     topics: Counter[str] = Counter()
@@ -63,6 +100,9 @@ def summarize(path: Path) -> dict[str, Any]:
     agents: dict[str, dict[str, Any]] = {}
     ticks: set[int] = set()
     sent = malformed = 0
+    transmissions: dict[tuple[str, int], tuple[int, int]] = {}  # (src, seq) -> (tick sent, bits)
+    links: dict[tuple[str, str], LinkTally] = {}
+    energy: dict[str, Any] | None = None
     due: Counter[int] = Counter()  # delivered copies by the tick they fall due at
     dropped: Counter[str] = Counter()
     published: Counter[str] = Counter()
@@ -121,11 +161,18 @@ def summarize(path: Path) -> dict[str, Any]:
             ticks.add(message.tick)
         elif isinstance(message, messages.Radio):
             sent += 1
+            transmissions[(message.src, message.seq)] = (message.tick, channel.message_bits(message.body))
         elif isinstance(message, messages.ChannelReport):
             due.update(deliver_tick for _src, _seq, _copies, deliver_tick in message.delivered)
             dropped.update(reason for _src, _seq, reason in message.dropped)
+            for src, seq, _copies, deliver_tick in message.delivered:
+                links.setdefault((src, message.receiver), LinkTally()).deliver(transmissions.get((src, seq)), deliver_tick)
+            for src, seq, reason in message.dropped:
+                links.setdefault((src, message.receiver), LinkTally()).drop(transmissions.get((src, seq)), reason)
         elif isinstance(message, messages.Stats):
             published.update(message.published)
+            if message.energy is not msgspec.UNSET:
+                energy = message.energy
         elif (state := messages.carried_state(message)) is not None:
             if state.kind == "robot":
                 states[(state.id, state.sim_ns)] = state.pose
@@ -163,6 +210,8 @@ def summarize(path: Path) -> dict[str, Any]:
         "wall_seconds": wall_seconds,
         "rtf": sim_seconds / wall_seconds if wall_seconds > 0 else None,
         "radio": {"sent": sent, "delivered": delivered, "dropped": dict(sorted(dropped.items()))},
+        "links": [{"src": src, "dst": dst, **tally.result()} for (src, dst), tally in sorted(links.items())],
+        "energy": energy_section(energy),
         "control_plane": {
             "published": sum(published.values()),
             "recorded": sum(recorded.values()),
@@ -223,9 +272,26 @@ def format_summary(s: dict[str, Any]) -> str:
         lines.append(f"faults         {len(faults['applied'])} records ({by_kind}); {len(faults['ended'])} processes ended early")
         lines += [f"  t={f['t']:<8g} {f['process']:<12} {f['detail']}" for f in faults["applied"]]
         lines += [f"  t={e['t']:<8g} {e['process']:<12} {e['verb']}: {e['detail']}" for e in faults["ended"]]
+    if s.get("energy") is not None:
+        e = s["energy"]
+        lines.append(f"energy         sent {e['tx']:.6g} J, heard {e['rx']:.6g} J over {len(e['agents'])} agents; "
+                     f"out of energy: {', '.join(e['depleted']) or 'none'}")
+        lines += [f"  {a:<12} tx {v['tx']:.6g} J ({v['bits_tx']} bits), rx {v['rx']:.6g} J ({v['bits_rx']} bits)"
+                  + (f", out at tick {v['depleted']}" if v.get("depleted") is not None else "") for a, v in e["agents"].items()]
     if s.get("deployment") is not None:
         lines += deployment.format_lines(s["deployment"])
     if s.get("coverage") is not None:
         lines += coverage.format_lines(s["coverage"])
     lines.append(f"digest         {s['digest']}")
     return "\n".join(lines)
+
+
+def format_links(s: dict[str, Any]) -> str:
+    """The per-link table (``swarm inspect --links``): every directed link that carried anything."""
+    rows = [f"{'src':<12} {'dst':<12} {'sent':>7} {'delivered':>9} {'ratio':>6} {'latency':>7} {'bits':>10}  dropped"]
+    for link in s["links"]:
+        ratio = link["delivered"] / link["sent"] if link["sent"] else 0.0
+        dropped = ", ".join(f"{k} {n}" for k, n in link["dropped"].items()) or "-"
+        rows.append(f"{link['src']:<12} {link['dst']:<12} {link['sent']:>7} {link['delivered']:>9} {ratio:>6.3f} "
+                    f"{figure(link['mean_latency'], '.2f'):>7} {link['bits']:>10}  {dropped}")
+    return "\n".join(rows)

@@ -185,6 +185,14 @@ def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts:
     sites, achieved = place_static_sensors(model, g, params.r_min, params.coverage_threshold, params.range_sensor)
     residual = residual_density(model, g, sites, params.range_sensor)
     mixed_robots = greedy_placement(residual, g, P.MIXED_ROBOTS, params.sensing)
+    # §5.5.2 distributed alternative: the robots climb Eq. 37 on the residual from the sites where
+    # they dropped the peak sensors; and the same controller refining greedy's placement
+    from agents.coverage.residual import compare_with_greedy, deployment_starts, residual_controller
+
+    controller_starts = deployment_starts(sites, P.MIXED_ROBOTS)
+    controller = residual_controller(controller_starts, residual, g, space, params.sensing, params.motion)
+    versus_greedy = compare_with_greedy(controller, residual, g, params.sensing, greedy=mixed_robots)
+    refined = residual_controller(mixed_robots, residual, g, space, params.sensing, params.motion)
     final = np.array(gradient[0]["converged_to"])
     rates = data_rates(final, values, g, params.sensing, bits_per_detection=1000.0)
     costs = delivery_costs(final, np.zeros(2), params.energy)
@@ -219,6 +227,16 @@ def run(out: Path, seed: int = 0, iterations: int | None = None, lloyd_restarts:
             "robots": mixed_robots.round(4).tolist(),
             "R_hat_at_robots": g.interpolate(model, mixed_robots).tolist(),
             "F_residual_robots": coverage_objective(mixed_robots, residual, g, params.sensing),
+            "controller_starts": controller_starts.round(4).tolist(),
+            "controller_robots": controller.positions[-1].round(4).tolist(),
+            "controller_iterations": controller.iterations,
+            "controller_converged": controller.converged,
+            "controller_final_gradient_norm": float(np.linalg.norm(controller.gradients[-1], axis=1).max()),
+            "F_residual_controller": versus_greedy["F_controller"],
+            "F_residual_controller_over_greedy": versus_greedy["ratio"],
+            "greedy_then_controller_robots": refined.positions[-1].round(4).tolist(),
+            "greedy_then_controller_iterations": refined.iterations,
+            "F_residual_greedy_then_controller": float(refined.F[-1]),
         },
         "communication": {
             "base": [0.0, 0.0], "bits_per_detection": 1000.0, "G": G,

@@ -195,6 +195,22 @@ def _pairs_blocked(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, p
     return hit
 
 
+def obstacles_crossed(a, b, obstacles: ObstaclesLike) -> np.ndarray:
+    """How many obstacles each segment ``a[s] -> b[s]`` (`(S, 2)` each) passes through: the number
+    of polygons whose interior it meets, by the line-of-sight convention above (a radio link
+    through a wall, :class:`bus.channel.LinkModel`'s ``wall_loss``). `(S,)` int."""
+    occ = occluders(obstacles)
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    count = np.zeros(len(a), dtype=np.int64)
+    for k in range(len(occ.offsets) - 1):
+        edges = slice(int(occ.offsets[k]), int(occ.offsets[k + 1]))
+        one = Occluders(occ.start[edges], occ.end[edges], occ.prev[edges], occ.polygon[edges],
+                        np.array([0, edges.stop - edges.start], dtype=np.int64))
+        count += _blocked_segments(a, b, one) | strictly_inside(a, one) | strictly_inside(b, one)
+    return count
+
+
 def visible(points, beacons, obstacles: ObstaclesLike) -> np.ndarray:
     """Line of sight from each point to each beacon past the obstacles, `(P, B)` bool.
 

@@ -563,6 +563,15 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
                 else:
                     member[agent_id] = f"{where}.groups[{g}]"
 
+    for i, override in enumerate(s.radio.links or ()):
+        for end in ("src", "dst"):
+            ids = getattr(override, end)
+            if not ids:
+                yield f"radio.links[{i}].{end}", "needs at least one agent id"
+            for m, agent_id in enumerate(ids):
+                if agent_id not in seen:
+                    yield f"radio.links[{i}].{end}[{m}]", f"unknown agent id {agent_id!r}"
+
     if s.faults:
         from agents.scenario import faults
 

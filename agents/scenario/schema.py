@@ -80,7 +80,8 @@ from agents.coverage import params as cover
 from agents.deployment import params as deploy
 from agents.localization import params as thesis
 from agents import polygon
-__all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "MAX_FAULTS", "MAX_HANG_S", "MAX_SLOW_MS", "KillFault", "RestartFault", "HangFault", "RaiseFault", "DisplaceFault", "KidnapFault", "BlindFault", "SlipFault", "JamFault", "CorruptFault", "SlowFault", "Fault", "FAULT_KINDS", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
+from bus import radio as radio_model
+__all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_LINK_OVERRIDES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Decibel", "Bits", "Propagation", "Capacity", "Jitter", "Collisions", "Energy", "LinkOverride", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "MAX_FAULTS", "MAX_HANG_S", "MAX_SLOW_MS", "KillFault", "RestartFault", "HangFault", "RaiseFault", "DisplaceFault", "KidnapFault", "BlindFault", "SlipFault", "JamFault", "CorruptFault", "SlowFault", "Fault", "FAULT_KINDS", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi
 
@@ -123,6 +124,8 @@ MAX_TIME_NS = 2**63 - 1
 MAX_VERTICES = 10_000
 #: ``[coverage]`` obstacles: each is a membership test per point and a set of edges per move.
 MAX_OBSTACLES = 256
+#: ``[[radio.links]]`` tables: each is matched against every in-range link of every tick.
+MAX_LINK_OVERRIDES = 1024
 #: Largest |coordinate| of a mission or obstacle vertex, m (1000 km): every position is inside
 #: the mission, so this bounds them all, and keeps areas, grids and cross products finite.
 MAX_COORDINATE = 1e6
@@ -319,14 +322,119 @@ class Partition(_Schema):
     groups: tuple[tuple[Id, ...], ...]
 
 
+#: A level or a gain in dB (dBm for powers): finite, and far beyond any radio's.
+Decibel = Annotated[float, msgspec.Meta(ge=-1000.0, le=1000.0)]
+#: Bits (a capacity, a message size): at least one.
+Bits = Annotated[int, msgspec.Meta(ge=1, le=MAX_INT)]
+
+
+class Propagation(_Schema):
+    """Log-distance path loss with log-normal shadowing -> SNR -> packet error rate
+    (:mod:`bus.radio`; the ``[radio.propagation]`` table; without it the radio is a range disk).
+
+    ``tx_power`` (mW, > 0) at the sender; path loss ``reference_loss`` (dB) at
+    ``reference_distance`` (m) growing as ``10 exponent log10(d / d0)``; ``shadowing`` the
+    standard deviation (dB) of a zero-mean Gaussian per directed link (``reciprocal``: the same
+    for both directions), correlated over time as ``exp(-dt / decorrelation)`` (s; 0: drawn
+    afresh every tick, ``inf``: frozen); ``wall_loss`` (dB) for each ``sensors.occluders``
+    polygon the link passes through; ``noise_floor`` (dBm). The SNR gives the
+    packet error rate of a message of ``8 len(body)`` bits by ``curve``: ``"bpsk"`` (uncoded
+    BPSK in white noise) or ``"logistic"`` (PER 1/2 at ``snr50`` dB for ``reference_bits``
+    bits, width ``slope`` dB). ``radio.range`` still caps the links; beyond the distance at
+    which even a 6-sigma fade leaves a one-bit message lost with probability 1 - 1e-9, links
+    are out of range.
+    """
+
+    tx_power: Positive = 1.0
+    exponent: Positive = 3.0
+    reference_loss: Decibel = 40.0
+    reference_distance: Positive = 1.0
+    noise_floor: Decibel = -95.0
+    shadowing: Annotated[float, msgspec.Meta(ge=0.0, le=100.0)] = 0.0
+    decorrelation: NonNegative = 0.0
+    reciprocal: bool = True
+    wall_loss: Annotated[float, msgspec.Meta(ge=0.0, le=1000.0)] = 0.0
+    curve: Literal["bpsk", "logistic"] = "logistic"
+    snr50: Decibel = radio_model.DEFAULT_SNR50_DB
+    slope: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = radio_model.DEFAULT_SLOPE_DB
+    reference_bits: Bits = radio_model.DEFAULT_REFERENCE_BITS
+
+
+class Capacity(_Schema):
+    """What a radio can send (``[radio.capacity]``): ``bits_per_tick`` per sender through a FIFO
+    of at most ``queue`` waiting messages (one that finds it full is dropped, reason ``queue``),
+    and optionally ``receive_bits_per_tick`` per receiver (its own FIFO of ``queue``)."""
+
+    bits_per_tick: Bits
+    queue: Count = 16
+    receive_bits_per_tick: Bits | None = None
+
+
+class Jitter(_Schema):
+    """Extra latency per message (``[radio.jitter]``), drawn from the message's own uniform:
+    ``"uniform"`` on 0..``max`` ticks, or ``"geometric"`` (failures before a success of
+    probability ``p``; capped at ``max`` if > 0). ``ordered``: a link never reorders (a message
+    waits for the one before it from the same sender)."""
+
+    distribution: Literal["uniform", "geometric"]
+    max: Count = 0
+    p: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.5
+    ordered: bool = True
+
+
+class Collisions(_Schema):
+    """MAC-less collisions (``[radio.collisions]``): a message heard by a receiver together with
+    n - 1 other transmissions of the same tick is lost with probability 1 - (1 - q)^(n - 1),
+    ``q = per_contender`` (reason ``collision``)."""
+
+    per_contender: Probability
+
+
+class Energy(_Schema):
+    """Radio energy (thesis Appendix A; ``[radio.energy]``): sending b bits over d m costs
+    ``gamma b + beta b d^exponent`` J (d: to the addressee, or to the farthest agent in range for
+    a broadcast), hearing them ``eta b`` J. An agent that has spent ``budget`` J stops
+    transmitting (its messages are dropped, reason ``energy``; recorded)."""
+
+    gamma: NonNegative = cover.RadioEnergyParams.gamma
+    beta: NonNegative = cover.RadioEnergyParams.beta
+    eta: NonNegative = cover.RadioEnergyParams.eta
+    exponent: Positive = cover.RadioEnergyParams.n
+    budget: Positive = math.inf
+
+
+class LinkOverride(_Schema):
+    """Settings of the directed links from each of ``src`` to each of ``dst`` (agent ids; one
+    ``[[radio.links]]`` table), over the global ones: ``loss``, ``latency``, ``duplicate``,
+    ``bits_per_tick`` (a FIFO of its own for the unicasts on the link). ``symmetric``: the
+    reverse links too. A later table wins over an earlier one for a link both name."""
+
+    src: tuple[Id, ...]
+    dst: tuple[Id, ...]
+    symmetric: bool = False
+    loss: Loss | None = None
+    latency: Count | None = None
+    duplicate: Probability | None = None
+    bits_per_tick: Bits | None = None
+
+
 class Radio(_Schema):
-    """Agent-to-agent radio: range (m), loss model, latency (ticks), duplication, partitions."""
+    """Agent-to-agent radio: range (m), loss model, latency (ticks), duplication, partitions;
+    the optional models of :mod:`bus.radio` (``propagation``, ``capacity``, ``jitter``,
+    ``collisions``, ``energy``) and per-link overrides (``links``). A model left out is off, and
+    a scenario without any decides exactly as before they existed."""
 
     range: Positive = math.inf
     loss: Loss = NoLoss()
     latency: Count = 0
     duplicate: Probability = 0.0
     partitions: tuple[Partition, ...] = ()
+    propagation: Propagation | None = None
+    capacity: Capacity | None = None
+    jitter: Jitter | None = None
+    collisions: Collisions | None = None
+    energy: Energy | None = None
+    links: Annotated[tuple[LinkOverride, ...], msgspec.Meta(max_length=MAX_LINK_OVERRIDES)] | None = None
 
 
 class Localization(_Schema):

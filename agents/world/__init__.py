@@ -22,7 +22,7 @@ import numpy as np
 from agents import behaviours
 from agents import scenario as scn
 from agents.localization import occlusion
-from agents.world import bodies, sensors
+from agents.world import bodies, medium, sensors
 from agents.world.faults import WorldFaults
 from bus import channel, lockstep
 from bus.messages import Links, Sense, Truths
@@ -67,7 +67,11 @@ class World:
             self.add(r, "robot")
         #: The scenario's faults (agents.world.faults): what holds on readings and links by tick.
         self.faults = WorldFaults(s)
-        self.link_model = channel.LinkModel(s.radio, s.dt, self.rng)
+        walls = None
+        if self.occluders is not None:
+            occluders = self.occluders
+            walls = lambda a, b: occlusion.obstacles_crossed(a, b, occluders)  # noqa: E731
+        self.link_model = channel.LinkModel(s.radio, s.dt, self.rng, seed=s.seed, walls=walls)
         self.update_links()
 
     # ------------------------------------------------------------------ the agent set
@@ -202,11 +206,14 @@ class World:
         return self.table.hearers(sender) if sender in self.index else []
 
     def link_rows(
-        self, pending: Mapping[str, Sequence[tuple[str, int]]], sim_ns: int, final: bool = False
+        self, pending: Mapping[str, Sequence[tuple[str, int]]], sim_ns: int, final: bool = False,
+        verdicts: Mapping[tuple[str, int], int] | None = None, contenders: Mapping[str, int] | None = None,
     ) -> dict[str, Links]:
         """``links/<receiver>`` rows of this tick: for each receiver in ``pending`` (receiver ->
         transmissions ``[(src, seq), ...]`` to decide, possibly none), those transmissions in
-        canonical order and the links to their senders in radio range (the others are out of range)."""
+        canonical order and the links to their senders in radio range (the others are out of
+        range), with the medium's ``verdicts`` on messages and the ``contenders`` each receiver
+        heard (:mod:`agents.world.medium`)."""
         out: dict[str, Links] = {}
         for receiver in sorted(pending):
             messages = sorted(set(pending[receiver]))
@@ -215,5 +222,7 @@ class World:
                 continue
             row = self.table[receiver]
             links = {src: row[src] for src in sorted({src for src, _ in messages}) if src in row}
+            if verdicts or contenders:
+                links = medium.rows_with(links, messages, verdicts or {}, (contenders or {}).get(receiver, 0))
             out[receiver] = Links(sim_ns=sim_ns, tick=self.tick, agent=receiver, messages=messages, links=links, final=final)
         return out

@@ -32,6 +32,7 @@ import msgspec
 
 from agents import scenario as scn
 from agents.world import World
+from agents.world.medium import Medium
 from agents.world import faults as world_faults
 from bus import keys
 from bus.transport import reject_counted
@@ -85,6 +86,10 @@ class Clock:
         self.expected: list[str] = []
         self.outstanding: set[str] = set()
         self.outbox: list[tuple[str, int, str]] = []  # (src, seq, dst) sent at the previous tick
+        #: The senders' queues, energy and contention (agents.world.medium); None: the radio has none.
+        medium = Medium(s.radio)
+        self.medium = medium if medium.active else None
+        self.bits: dict[tuple[str, int], int] = {}  # (src, seq) -> size, for the medium
         self.wake: dict[str, int] = {}
         self.gone: set[str] = set()
         self.departed: list[str] = []  # left after the previous tick; removed from the world now
@@ -167,6 +172,9 @@ class Clock:
         first = self.seq_of.get(name, -1) + 1
         if [seq for seq, _ in message.sent] != list(range(first, first + len(message.sent))):
             return f"transmissions {[seq for seq, _ in message.sent][:5]} do not follow its last sequence number {first - 1}"
+        if self.medium is not None and self.medium.sizes and (message.bits is msgspec.UNSET or len(message.bits) != len(message.sent)
+                                        or any(b < 1 for b in message.bits)):
+            return "transmissions without their sizes (bits), which this run's radio queues or meters"
         return None
 
     def _reject(self, agent: str, key: str, why: str) -> None:
@@ -261,6 +269,7 @@ class Clock:
         # range of the sender now; an agent that joined at this tick was not there to hear them.
         pending: dict[str, list[tuple[str, int]]] = {}
         hearers: dict[str, list[str]] = {}
+        heard: dict[tuple[str, int], list[str]] = {}  # who must decide each message (the medium's)
         for src, seq, dst in self.outbox:
             if dst == "*":
                 if src not in hearers:
@@ -270,6 +279,17 @@ class Clock:
                 receivers = [dst] if dst in live and dst != src and dst not in self.joined else []
             for receiver in receivers:
                 pending.setdefault(receiver, []).append((src, seq))
+            if self.medium is not None:
+                heard[(src, seq)] = receivers
+        verdicts: dict[tuple[str, int], int] = {}
+        contenders: dict[str, int] = {}
+        if self.medium is not None:
+            sent = [(src, seq, dst, self.bits.pop((src, seq), 8)) for src, seq, dst in self.outbox]
+            verdicts, contenders, depleted = self.medium.transmit(tick, sent, heard, w.table)
+            for agent, tx, rx in depleted:
+                e = self.s.radio.energy
+                self._control("energy", agent, f"spent its radio budget of {e.budget:g} J at tick {tick} "
+                              f"(sending {tx:.6g} J, hearing {rx:.6g} J): it transmits no more")
         self.outbox = []
         if tick == 0 or final:
             expected = list(self.live)
@@ -282,7 +302,7 @@ class Clock:
         sensed_set = set(sensed)
         # An agent without sensors is woken by its row, so it gets one even with nothing to decide.
         wanted = {a: pending.get(a, []) for a in expected if a not in sensed_set or pending.get(a)}
-        rows = w.link_rows(wanted, sim_ns, final)
+        rows = w.link_rows(wanted, sim_ns, final, verdicts, contenders)
         self.announced = {}
         for receiver, row in rows.items():
             self.t.publish(keys.LINKS, receiver, row)
@@ -311,6 +331,8 @@ class Clock:
         for agent, message in sorted(self.done.items()):
             idle = idle and (message.idle or not w.agents[agent].behaviour.every_tick) and not message.sent
             self.outbox.extend((agent, seq, dst) for seq, dst in message.sent)
+            if self.medium is not None and self.medium.sizes:
+                self.bits.update(((agent, seq), bits) for (seq, _), bits in zip(message.sent, message.bits))
             if message.wake is not None:
                 self.wake[agent] = message.wake
             else:
@@ -449,7 +471,8 @@ class Clock:
         published = self.t.published()
         for key, n in self.resent.items():
             published[key] -= n
-        return Stats(sim_ns=self.sim_ns, process="world", published=published, malformed=self.t.malformed)
+        energy = self.medium.ledger() if self.medium is not None and self.medium.energy is not None else msgspec.UNSET
+        return Stats(sim_ns=self.sim_ns, process="world", published=published, malformed=self.t.malformed, energy=energy)
 
 
 def _pid() -> int:

@@ -45,6 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              help="with --hosts: how the hosts' routers link, one run across hosts each (star, line, mesh; default star)")
             sub.add_argument("--tls", action="store_true",
                              help="with --hosts: each run across hosts once more with the routers' links over mutual TLS, side by side")
+            sub.add_argument("--propagation", action="store_true",
+                             help="also run it with path loss and shadowing instead of the range disk: RTF side by side")
             sub.add_argument("--no-open-run", dest="access", action="store_false",
                              help="skip the second run without authentication and ACL (their cost, side by side)")
         sub.set_defaults(func=_run)
@@ -55,7 +57,7 @@ def _run(args: argparse.Namespace) -> int:
     options = {"quick": args.quick}
     if args.bench == "swarm":
         options.update(agents=args.agents, inproc=args.inproc, duration=args.duration, access=args.access, hosts=args.hosts,
-                       topologies=args.topology, tls=args.tls)
+                       topologies=args.topology, tls=args.tls, propagation=args.propagation)
     elif args.bench == "floor":
         options.update(agents=args.agents, active=args.active)
     result = module.run(**options)

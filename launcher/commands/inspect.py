@@ -1,4 +1,4 @@
-"""``swarm inspect FILE [--json] [--digest] [--check] [--scenario]``: summarize or validate a recording,
+"""``swarm inspect FILE [--json] [--links] [--digest] [--check] [--scenario]``: summarize or validate a recording,
 or print the scenario it was recorded from."""
 
 from __future__ import annotations
@@ -20,6 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     group.add_argument("--digest", action="store_true", help="print only the content digest")
     group.add_argument("--scenario", action="store_true",
                        help="print the scenario TOML attached to the recording (replayable with `swarm run`)")
+    parser.add_argument("--links", action="store_true",
+                        help="also print the per-link table: sent, delivered, dropped by reason, mean latency (ticks), "
+                             "bits, for every directed link that carried anything (in --json: always, key \"links\")")
     parser.add_argument("--check", action="store_true",
                         help="validate every record, chunk CRC, index and the summary; list every problem "
                              "(exit code 0: intact, 2: damaged)")
@@ -34,7 +37,7 @@ def _inspect(args: argparse.Namespace) -> int:
     from recordings.digest import digest
     from recordings.errors import RecordingError
     from recordings.check import check, format_check
-    from recordings.inspect import format_summary, summarize
+    from recordings.inspect import format_links, format_summary, summarize
 
     path = Path(args.file)
     if args.check and args.digest:
@@ -58,7 +61,12 @@ def _inspect(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         # e.g. a permission error, which the CLI would show as a traceback; the file must be named
         raise UsageError(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None
-    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_summary(summary))
+        if args.links:
+            print(format_links(summary))
     return 0
 
 

@@ -63,6 +63,14 @@ CASES = [
     ("coverage_estimated_holonomic", COVERAGE_ESTIMATED.replace("pose = [0.1, 0.1, 0.0]\n", 'pose = [0.1, 0.1, 0.0]\nbody = "holonomic"\n'), "robots[0].body", 'needs body = "unicycle"'),
     ("coverage_unknown_key", COVERAGE + "foo = 1\n", "coverage.foo", "unknown key"),
     ("coverage_density_kind_missing", COVERAGE + '[coverage.density]\nfile = "density.npy"\n', "coverage.density.kind", "missing"),
+    # the radio models of bus.radio: each bad value names its key
+    ("radio_negative_power", BASE + "[radio.propagation]\ntx_power = -1.0\n", "radio.propagation.tx_power", "> 0"),
+    ("radio_exponent_zero", BASE + "[radio.propagation]\nexponent = 0\n", "radio.propagation.exponent", "> 0"),
+    ("radio_unknown_curve", BASE + "[radio.propagation]\ncurve = 'qam'\n", "radio.propagation.curve", "Invalid enum value 'qam'"),
+    ("radio_unknown_link_id", BASE + "[[radio.links]]\nsrc = ['r1']\ndst = ['zz']\nlatency = 2\n", "radio.links[0].dst[0]", "unknown agent id 'zz'"),
+    ("radio_capacity_zero", BASE + "[radio.capacity]\nbits_per_tick = 0\n", "radio.capacity.bits_per_tick", ">= 1"),
+    ("radio_negative_budget", BASE + "[radio.energy]\nbudget = -5.0\n", "radio.energy.budget", "> 0"),
+    ("radio_jitter_unknown", BASE + "[radio.jitter]\ndistribution = 'pareto'\n", "radio.jitter.distribution", "Invalid enum value 'pareto'"),
 ]
 
 

@@ -26,7 +26,7 @@ def claims(result) -> dict[str, dict]:
     return {c["figure"]: c for c in result["claims"]}
 
 
-SECTION_LABELS = ["§3.5.3", "App. A", "§4.3.1"]
+SECTION_LABELS = ["§3.5.3", "App. A", "§4.3.1", "§5.4", "§5.5.2"]
 
 
 def test_every_chapter6_figure_appears_once_with_its_sub_letters(report):
@@ -166,6 +166,12 @@ def test_section_claims_have_allowed_verdicts_and_the_direct_calls_numbers(repor
     # the verdicts follow the stated tests on those numbers
     assert (c["§3.5.3"]["verdict"] == "reproduced") == (q["rmse"]["ekf"] < min(q["rmse"]["dead_reckoning"], q["rmse"]["total"]))
     assert (c["App. A"]["verdict"] == "reproduced") == bool(np.all(np.diff(curve.F) <= 0) and np.all(np.diff(curve.G) <= 0))
+    a = c["§5.4"]["numbers"]
+    assert a["iterations"] == sizes["explore_iterations"]
+    assert (c["§5.4"]["verdict"] == "reproduced") == all(
+        a["adaptive"][s]["rank_per_area"] > a["uniform"][s]["rank_per_area"] for s in ("F2", "F3"))
+    m = c["§5.5.2"]["numbers"]
+    assert m["F_residual_controller_over_greedy"] == pytest.approx(m["F_residual_controller"] / m["F_residual_robots"], rel=1e-9)
 
 
 def test_second_fig56_needs_its_figure(report):
