@@ -389,7 +389,7 @@ class LinkTable(Mapping[str, Row]):
             duplicate=float(self.duplicate[m]),
             jammed=bool(self.jammed[m]),
             corrupt=bool(self.corrupt[m]),
-            snr=None if self.snr is None else round(float(self.snr[m]), 6),
+            snr=None if self.snr is None else round(float(self.snr[m]), 3),  # 0.001 dB: far finer than any curve
         )
 
     def pair(self, sender: str, receiver: str) -> int | None:
@@ -653,19 +653,17 @@ class LinkModel:
         gap = np.ones(len(unique))
         previous[known] = self._shadow[position[known]]
         gap[known] = tick - self._shadow_tick[position[known]]
-        rho = self.rho ** gap
-        # one Gauss–Markov step of g ticks: correlation rho^g, the variance kept (a link seen for
-        # the first time draws from the stationary law: its previous value is NaN)
-        value = np.where(np.isnan(previous), prop.shadowing * w[first],
-                         rho * np.nan_to_num(previous) + prop.shadowing * np.sqrt(1.0 - rho * rho) * w[first])
-        # keep every link ever seen: one that leaves range resumes its series when it returns
-        keep = ~np.isin(self._shadow_codes, unique)
-        self._shadow_codes = np.concatenate([self._shadow_codes[keep], unique])
-        self._shadow_tick = np.concatenate([self._shadow_tick[keep], np.full(len(unique), tick, dtype=np.int64)])
-        self._shadow = np.concatenate([self._shadow[keep], value])
-        order = np.argsort(self._shadow_codes, kind="stable")
-        self._shadow_codes, self._shadow_tick, self._shadow = (
-            self._shadow_codes[order], self._shadow_tick[order], self._shadow[order])
+        value = models.shadowing_step(previous, w[first], self.rho ** gap, prop.shadowing)
+        # keep every link ever seen (24 bytes each): one that leaves range resumes its series when
+        # it comes back, whatever happened to the others meanwhile
+        self._shadow[position[known]] = value[known]
+        self._shadow_tick[position[known]] = tick
+        fresh = ~known
+        if fresh.any():  # sorted insertion: unique is sorted, so the positions are too
+            at = position[fresh]
+            self._shadow_codes = np.insert(self._shadow_codes, at, unique[fresh])
+            self._shadow_tick = np.insert(self._shadow_tick, at, tick)
+            self._shadow = np.insert(self._shadow, at, value[fresh])
         return value[np.searchsorted(unique, codes)]
 
 

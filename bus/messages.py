@@ -75,7 +75,7 @@ class Sense(msgspec.Struct, frozen=True):
     """``sense/<agent>``: the world's sensor readings for one agent at one tick.
 
     Filled by the sensor models the agent's behaviour needs (:mod:`agents.world.sensors`):
-    ``odometry`` ``(v, omega)`` (m/s, rad/s) with noise; ``bearings``, with noise, to the
+    ``odometry`` ``(v, omega)`` (m/s, rad/s) with noise (a quadrotor's ``(phi, theta, r)``); ``bearings``, with noise, to the
     beacons in sensor range and field of view, sorted by beacon id; ``pose`` the true pose
     ``[x, y, theta]`` (a perfect positioning sensor); ``readings`` whatever a plug-in sensor
     model reports, by its name. For an agent with sensors the reading is its wake-up for the
@@ -85,7 +85,7 @@ class Sense(msgspec.Struct, frozen=True):
     sim_ns: int
     tick: int
     agent: str
-    odometry: tuple[float, float] | None = None
+    odometry: tuple[float, ...] | None = None
     bearings: list[Bearing] = []
     pose: tuple[float, float, float] | None = None
     readings: dict[str, Any] = {}

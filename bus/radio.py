@@ -429,10 +429,11 @@ def shadowing_step(previous_db: np.ndarray | None, innovations: np.ndarray, rho:
     :func:`shadowing_correlation`). NaN entries of ``previous_db`` mark individual links that
     just entered range: they get the stationary draw too. ``innovations`` w: N(0, 1) per link,
     e.g. :func:`counter_normals` (so the series of one link is a pure function of seed and link);
-    ``rho`` in [0, 1]; ``sigma_db`` >= 0, finite.
+    ``rho`` in [0, 1], one value or one per link (a link seen again after g ticks steps by rho^g:
+    the process sampled g ticks apart); ``sigma_db`` >= 0, finite.
     """
     w = _finite("innovations", innovations)
-    rho = float(_probability("rho", rho))
+    rho = _probability("rho", rho)  # one for all links, or one per link (a link back after g ticks: rho^g)
     sigma = float(_finite("sigma_db", sigma_db))
     if sigma < 0:
         raise ValueError(f"sigma_db: must be >= 0, got {sigma}")
@@ -444,7 +445,7 @@ def shadowing_step(previous_db: np.ndarray | None, innovations: np.ndarray, rho:
         raise ValueError(f"previous_db: shape {prev.shape} differs from innovations' {w.shape}")
     if np.isinf(prev).any():
         raise ValueError("previous_db: must be finite (or NaN for a new link)")
-    stepped = rho * prev + sigma * math.sqrt(1.0 - rho * rho) * w
+    stepped = rho * prev + sigma * np.sqrt(1.0 - rho * rho) * w
     return np.where(np.isnan(prev), fresh, stepped)
 
 

@@ -125,16 +125,17 @@ class SteadyWindow:
 
 def with_propagation(s: scn.Scenario) -> scn.Scenario:
     """``s`` with log-distance path loss and 4 dB of shadowing (1 s decorrelation) inside the
-    range disk: the logistic PER's 50 % point at 0.8 x the disk's range for a 1024-bit message,
-    links capped at the disk's range, so both runs have the same links and the ratio of their RTF
-    is the models' cost (``bus.radio``)."""
+    range disk: the logistic PER's 50 % point at 1.5 x the disk's range for a 1024-bit message
+    (5.3 dB of margin at the range: a 1.3-sigma fade loses a message there), links capped at the
+    disk's range. Both runs have the same links and a similar loss (the disk's Bernoulli 0.1 is
+    kept), so the traffic is alike and the ratio of their cost is the models' (``bus.radio``)."""
     import msgspec
 
-    # SNR(0.8 RANGE_M) = 0 dBm - PL(d0) - 30 log10(0.8 RANGE_M / d0) + 95 dB = snr50 (1 mW, noise -95 dBm, n = 3)
+    # SNR(1.5 RANGE_M) = 0 dBm - PL(d0) - 30 log10(1.5 RANGE_M / d0) + 95 dB = snr50 (1 mW, noise -95 dBm, n = 3)
     d0 = 0.1
     prop = scn.Propagation(tx_power=1.0, exponent=3.0, reference_distance=d0, noise_floor=-95.0, shadowing=4.0,
                            decorrelation=1.0)
-    prop = msgspec.structs.replace(prop, reference_loss=95.0 - 30.0 * math.log10(0.8 * RANGE_M / d0) - prop.snr50)
+    prop = msgspec.structs.replace(prop, reference_loss=95.0 - 30.0 * math.log10(1.5 * RANGE_M / d0) - prop.snr50)
     return msgspec.structs.replace(s, radio=msgspec.structs.replace(s.radio, propagation=prop))
 
 
@@ -217,13 +218,24 @@ def run(quick: bool = False, agents: int = 100, routers: int | None = None, inpr
             result["access_rtf_ratio"] = outcome.rtf / open_run.rtf if open_run.rtf > 0 else float("nan")
         if propagation:
             with run_progress(s.dt, f"bench swarm: {result['agents']} agent processes, path loss + shadowing") as shown:
-                lossy = runner.execute(with_propagation(s), Path(tmp) / "propagation.mcap", routers=routers, progress=shown,
-                                       on_phase=shown.phase)
+                window = SteadyWindow(s)
+
+                def lossy_progress(tick: int, last: int) -> None:
+                    window.tick(tick, last)
+                    shown(tick, last)
+
+                lossy = runner.execute(with_propagation(s), Path(tmp) / "propagation.mcap", routers=routers, progress=lossy_progress,
+                                       on_phase=shown.phase, on_started=lambda pids: setattr(window, "pids", pids))
             from recordings import inspect as inspect_
 
             radio = inspect_.summarize(Path(tmp) / "propagation.mcap")["radio"]
-            result["propagation"] = {"rtf": lossy.rtf, "wall_s": lossy.wall_s, "stopped": lossy.stopped, "radio": radio}
+            result["propagation"] = {"rtf": lossy.rtf, "wall_s": lossy.wall_s, "stopped": lossy.stopped, "radio": radio,
+                                     "steady": window.result()}
             result["propagation_rtf_ratio"] = lossy.rtf / outcome.rtf if outcome.rtf > 0 else float("nan")
+            # CPU per tick over the second halves: what the models cost, less noisy than wall time
+            disk, models = (result.get("steady") or {}), (result["propagation"]["steady"] or {})
+            if disk.get("cpu_ms_per_tick") and models.get("cpu_ms_per_tick"):
+                result["propagation_cpu_ratio"] = sum(models["cpu_ms_per_tick"].values()) / sum(disk["cpu_ms_per_tick"].values())
         if hosts is not None:
             from recordings.digest import digest
 
@@ -308,6 +320,8 @@ def format_table(result: dict[str, Any]) -> str:
         rows.append(("path loss + shadowing: real-time factor",
                      f"{fmt(lossy.get('rtf'))}   ({fmt(result.get('propagation_rtf_ratio'))}x the range disk's, target >= 0.90; "
                      f"radio delivered {lossy['radio']['delivered']} of {lossy['radio']['sent']} sent, dropped: {dropped})"))
+        rows.append(("path loss + shadowing: CPU per tick (2nd half)",
+                     f"{fmt(result.get('propagation_cpu_ratio'))}x the range disk's"))
     for spread in result.get("hosts") or []:
         steady = spread.get("steady") or {}
         where = f"across {spread['hosts']} hosts, {spread['topology']}" + (", TLS" if spread.get("tls") else "")

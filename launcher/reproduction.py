@@ -20,8 +20,10 @@ The thesis numbers two captions "Figure 56" (the density R, and R-hat/F of robot
 is reported as "56 (2nd)". Its two "Figure 57" captions show one experiment, reported as 57a/57b
 as the text refers to them. Fig. 37 (chapter 5) is added because its metric is worth a note.
 :data:`SECTION_CLAIMS` add results the thesis discusses in other sections, with no ch. 6 figure:
-the quadrotor EKF (Sec. 3.5.3), the J(s) trade-off (App. A) and the patterns' density (Sec. 4.3.1),
-labelled by section ("§3.5.3", "App. A", "§4.3.1") and marked ``"kind": "section"`` in the rows.
+the quadrotor EKF (Sec. 3.5.3), the J(s) trade-off (App. A), the patterns' density (Sec. 4.3.1),
+exploration on a density-adaptive tessellation and Example 5.4.1's visit model (Sec. 5.4) and the
+distributed controller of mixed coverage (Sec. 5.5.2), labelled by section ("§3.5.3", "App. A",
+"§4.3.1", "§5.4", "§5.5.2") and marked ``"kind": "section"`` in the rows.
 
 Outputs: ``out/localization``, ``out/deployment``, ``out/coverage`` (each experiment's own
 ``metrics.json`` and figures), ``out/REPRODUCTION.md`` (the table, figures linked relative to
@@ -1446,7 +1448,7 @@ def markdown(result: dict) -> str:
         "number is the correct one), *differs* (our result differs; the reason says how and why), *not applicable* "
         "(nothing to compute). The thesis has two captions numbered 56: the second is \"56 (2nd)\". Fig. 37 "
         "(chapter 5) is added after the figures, then results of other sections that no ch. 6 figure shows, "
-        "labelled by section (\"§3.5.3\", \"App. A\", \"§4.3.1\").",
+        "labelled by section (" + ", ".join(f"\"{c.figure}\"" for c in SECTION_CLAIMS) + ").",
         "",
         "| Fig. | § | thesis says | we get | verdict | why | our figures |",
         "|---|---|---|---|---|---|---|",

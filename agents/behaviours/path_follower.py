@@ -120,7 +120,7 @@ class RobotBehaviour:
         if sense is None:
             return False
         if sense.odometry is not None:
-            self.ekf.predict(sense.odometry[0], sense.odometry[1], self.scenario.dt)
+            self.predict(sense.odometry)
         if not self.robot.localize:
             return False
         # One unicast per wanted beacon: the bearing sensor tells beacons apart, and a
@@ -147,6 +147,25 @@ class RobotBehaviour:
             events.append(("localization_failed", {"count": self.failed_fixes, "error": f"{type(exc).__name__}: {exc}"}))
             return False
 
+    def predict(self, odometry: tuple[float, ...]) -> None:
+        """The filter's prediction over a tick from the measured ``(v, omega)``."""
+        self.ekf.predict(odometry[0], odometry[1], self.scenario.dt)
+
+    def pose(self) -> np.ndarray:
+        """The estimated pose (x, y, theta) (3,)."""
+        return np.asarray(self.ekf.x, dtype=float).reshape(3)
+
+    def pose_covariance(self) -> np.ndarray:
+        """The covariance (3, 3) of :meth:`pose`."""
+        return np.asarray(self.ekf.P, dtype=float).reshape(3, 3)
+
+    def actuate(self, tick: int, pose: np.ndarray) -> tuple[float, ...]:
+        """Wheel speeds for the path's command at the estimated ``pose``."""
+        command = paths.path_command(self.robot, tick, self.scenario.dt, pose, self.target)
+        self.target = command.target
+        w_right, w_left = loc.unicycle_to_wheel_speeds(command.v, command.omega, self.robot.wheel_radius, self.robot.axle)
+        return float(w_right), float(w_left)
+
     def step(self, tick: int, sim_ns: int, sense: Sense | None, received: list[Radio]) -> lockstep.StepResult:
         for message in received:
             if isinstance(message.body, PositionReply):
@@ -154,17 +173,14 @@ class RobotBehaviour:
         transmit: list[tuple[str, Any]] = []
         events: list[tuple[str, dict[str, Any]]] = []
         updated = self.localize(tick, sense, transmit, events)
-        pose = np.asarray(self.ekf.x, dtype=float).reshape(3)
-        command = paths.path_command(self.robot, tick, self.scenario.dt, pose, self.target)
-        self.target = command.target
-        w_right, w_left = loc.unicycle_to_wheel_speeds(command.v, command.omega, self.robot.wheel_radius, self.robot.axle)
+        pose = self.pose()
+        actuation = self.actuate(tick, pose)
         spawn = []
         while self.drops and self.drops[0] <= tick:
             self.drops.pop(0)
             spawn.append(lockstep.SpawnRequest(kind="beacon", spec={"variance": self.params.drop_variance}, here=True))
         state = self.state(sim_ns, tick, pose, updated)
-        return lockstep.StepResult(actuation=(float(w_right), float(w_left)), transmit=transmit, state=state, spawn=spawn,
-                                   events=events)
+        return lockstep.StepResult(actuation=actuation, transmit=transmit, state=state, spawn=spawn, events=events)
 
     def drive_to(self, tick: int, pose: np.ndarray, goal: tuple[float, float], path: scn.WaypointPath) -> tuple[float, float]:
         """Wheel speeds of the go-to-goal controller (``path``'s speed, tolerance and gains) toward
@@ -182,7 +198,7 @@ class RobotBehaviour:
             id=self.robot.id,
             kind="robot",
             pose=[float(c) for c in pose],
-            covariance=np.asarray(self.ekf.P, dtype=float).reshape(3, 3).tolist(),
+            covariance=self.pose_covariance().tolist(),
             updated=updated,
             known_beacons=len(self.known),
         )

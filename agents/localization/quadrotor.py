@@ -131,6 +131,19 @@ def thrust_direction(phi, theta, psi) -> np.ndarray:
     return -np.stack([cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf], axis=-1)
 
 
+def attitude_for(acceleration, psi_mid: float, velocity, drag: float = 0.0, g: float = GRAVITY) -> tuple[float, float]:
+    """The roll and pitch (phi, theta) (rad) that give the world-frame ``acceleration`` (2,)
+    (m/s^2) at the heading ``psi_mid`` and ``velocity`` (2,): :func:`body_acceleration`
+    inverted, b = R(-psi_mid) (a + k v) = g (-tan theta, tan phi / cos theta) (a tracking
+    controller's last step, as :func:`figure_eight` and ``quadrotor_follower`` apply it)."""
+    ax, ay = np.asarray(acceleration, dtype=float) + drag * np.asarray(velocity, dtype=float)
+    c, sn = math.cos(psi_mid), math.sin(psi_mid)
+    bx, by = c * ax + sn * ay, -sn * ax + c * ay
+    theta = -math.atan(bx / g)
+    phi = math.atan(by * math.cos(theta) / g)
+    return phi, theta
+
+
 def step(state: np.ndarray, u: np.ndarray, dt: float, drag: float = 0.0, g: float = GRAVITY) -> np.ndarray:
     """One step of the planar quadrotor (module docstring): state (..., 5), u (..., 3) -> (..., 5).
 
@@ -489,12 +502,7 @@ def figure_eight(dt: float = params.DT, period: float = EIGHT_PERIOD, loops: flo
         s = states[k]
         p, v, _ = desired(k * dt)
         a = desired((k + 0.5) * dt)[2] + _KP * (p - s[:2]) + _KD * (v - s[3:])
-        mid = s[2] + 0.5 * yaw_rate * dt
-        c, sn = np.cos(mid), np.sin(mid)
-        ax, ay = a + drag * s[3:]
-        bx, by = c * ax + sn * ay, -sn * ax + c * ay
-        theta = -np.arctan(bx / g)
-        phi = np.arctan(by * np.cos(theta) / g)
+        phi, theta = attitude_for(a, s[2] + 0.5 * yaw_rate * dt, s[3:], drag, g)
         u[k] = [phi, theta, yaw_rate * np.cos(phi) * np.cos(theta)]
         states[k + 1] = step(s, u[k], dt, drag, g)
     return states, u

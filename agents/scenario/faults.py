@@ -83,23 +83,39 @@ def parse(spec: str) -> dict[str, Any]:
     return table
 
 
-def _split(text: str) -> Iterator[str]:
-    """``text`` split at the commas outside brackets and quotes."""
-    depth, start, quote = 0, 0, ""
-    for i, c in enumerate(text):
+def split_values(text: str) -> list[str]:
+    """``text`` split at the commas outside quotes, arrays and inline tables: ``0.1,[1, 2],"a,b"``
+    is three parts (unstripped; a backslash escapes the next character in double quotes). The
+    fault grammar's and ``swarm sweep --set``'s."""
+    items: list[str] = []
+    depth, quote, start, i = 0, "", 0, 0
+    while i < len(text):
+        char = text[i]
         if quote:
-            quote = "" if c == quote else quote
-        elif c in "\"'":
-            quote = c
-        elif c in "[{":
+            if char == "\\" and quote == '"':
+                i += 1  # an escaped character, whatever it is
+            elif char == quote:
+                quote = ""
+        elif char in "\"'":
+            quote = char
+        elif char in "[{":
             depth += 1
-        elif c in "]}":
+        elif char in "]}":
             depth -= 1
-        elif c == "," and depth == 0:
-            yield text[start:i]
+        elif char == "," and depth == 0:
+            items.append(text[start:i])
             start = i + 1
-    if text[start:].strip():
-        yield text[start:]
+        i += 1
+    items.append(text[start:])
+    return items
+
+
+def _split(text: str) -> Iterator[str]:
+    """``text`` split at the commas outside brackets and quotes (a blank last part dropped)."""
+    parts = split_values(text)
+    if not parts[-1].strip():
+        parts.pop()
+    yield from parts
 
 
 def _value(text: str, key: str, spec: str) -> Any:

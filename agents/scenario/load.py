@@ -332,8 +332,11 @@ def _agent_behaviour(agent: Any, kind: str, where: str, source: str, default: st
             known = ", ".join(repr(b) for b in bodies.MODELS if b != "static")
             raise ScenarioError(f"{source}: {where}.body: unknown body model {body!r} for a robot (known: {known})")
         sensors = spec.sensors_of(agent, scenario) if scenario is not None else spec.sensors
-        if "odometry" in sensors and body != "unicycle":
-            raise ScenarioError(f"{source}: {where}.body: behaviour {name!r} reads odometry, which needs body = \"unicycle\", got {body!r}")
+        # odometry is a body's own inputs: (v, omega) of a unicycle, or the attitude and yaw rate of
+        # a quadrotor, which only a quadrotor's behaviour reads
+        needed = "quadrotor" if spec.body == "quadrotor" else "unicycle"
+        if "odometry" in sensors and body != needed:
+            raise ScenarioError(f"{source}: {where}.body: behaviour {name!r} reads odometry, which needs body = \"{needed}\", got {body!r}")
         changes["body"] = body
     return msgspec.structs.replace(agent, **changes)
 

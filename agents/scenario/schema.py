@@ -81,7 +81,7 @@ from agents.deployment import params as deploy
 from agents.localization import params as thesis
 from agents import polygon
 from bus import radio as radio_model
-__all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_LINK_OVERRIDES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Decibel", "Bits", "Propagation", "Capacity", "Jitter", "Collisions", "Energy", "LinkOverride", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "MAX_FAULTS", "MAX_HANG_S", "MAX_SLOW_MS", "KillFault", "RestartFault", "HangFault", "RaiseFault", "DisplaceFault", "KidnapFault", "BlindFault", "SlipFault", "JamFault", "CorruptFault", "SlowFault", "Fault", "FAULT_KINDS", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
+__all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_LINK_OVERRIDES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Decibel", "Bits", "JoulesPerBit", "Propagation", "Capacity", "Jitter", "Collisions", "Energy", "LinkOverride", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "MAX_FAULTS", "MAX_HANG_S", "MAX_SLOW_MS", "KillFault", "RestartFault", "HangFault", "RaiseFault", "DisplaceFault", "KidnapFault", "BlindFault", "SlipFault", "JamFault", "CorruptFault", "SlowFault", "Fault", "FAULT_KINDS", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi
 
@@ -250,8 +250,13 @@ class Robot(_Schema):
     ``motion_turn_noise``: variances of the executed v and omega around the command (the world's
     ground truth). ``localize``: whether the robot runs ToTal + EKF (needs >= 3 beacons).
     ``behaviour``: as for a beacon (default ``path_follower``); ``body``: the body model the
-    world moves it with, ``"unicycle"`` (wheel speeds), ``"holonomic"`` (a velocity) or a
-    plug-in's (:mod:`agents.world.bodies`); default the behaviour's.
+    world moves it with, ``"unicycle"`` (wheel speeds), ``"holonomic"`` (a velocity),
+    ``"quadrotor"`` (roll, pitch and yaw rate; Sec. 3.5.3) or a plug-in's
+    (:mod:`agents.world.bodies`); default the behaviour's. On a quadrotor ``motion_speed_noise``
+    is the variance of the executed roll and pitch (rad^2), ``motion_turn_noise`` of the yaw
+    rate, and its odometry (the measured inputs) has ``tilt_noise`` (rad^2) on roll and pitch and
+    ``yaw_rate_noise`` ((rad/s)^2) on the yaw rate (unset: the quadrotor model's defaults,
+    :data:`agents.localization.quadrotor.TILT_VAR`, ``YAW_RATE_VAR``).
     """
 
     id: Id
@@ -266,6 +271,8 @@ class Robot(_Schema):
     path: RobotPath = ThesisPath()
     behaviour: Any = None
     body: Annotated[str, msgspec.Meta(max_length=MAX_ID_LENGTH)] | None = None
+    tilt_noise: Variance | None = None
+    yaw_rate_noise: Variance | None = None
 
 
 # --------------------------------------------------------------------------- sensing, radio
@@ -325,6 +332,8 @@ class Partition(_Schema):
 #: A level or a gain in dB (dBm for powers): finite, and far beyond any radio's.
 Decibel = Annotated[float, msgspec.Meta(ge=-1000.0, le=1000.0)]
 #: Bits (a capacity, a message size): at least one.
+#: An energy per bit (J; per bit and m^n for beta): finite, and 1 J a bit is far beyond any radio.
+JoulesPerBit = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 Bits = Annotated[int, msgspec.Meta(ge=1, le=MAX_INT)]
 
 
@@ -345,10 +354,10 @@ class Propagation(_Schema):
     are out of range.
     """
 
-    tx_power: Positive = 1.0
-    exponent: Positive = 3.0
+    tx_power: Annotated[float, msgspec.Meta(gt=0.0, le=1e12)] = 1.0
+    exponent: Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] = 3.0
     reference_loss: Decibel = 40.0
-    reference_distance: Positive = 1.0
+    reference_distance: Annotated[float, msgspec.Meta(gt=0.0, le=MAX_COORDINATE)] = 1.0
     noise_floor: Decibel = -95.0
     shadowing: Annotated[float, msgspec.Meta(ge=0.0, le=100.0)] = 0.0
     decorrelation: NonNegative = 0.0
@@ -396,10 +405,10 @@ class Energy(_Schema):
     a broadcast), hearing them ``eta b`` J. An agent that has spent ``budget`` J stops
     transmitting (its messages are dropped, reason ``energy``; recorded)."""
 
-    gamma: NonNegative = cover.RadioEnergyParams.gamma
-    beta: NonNegative = cover.RadioEnergyParams.beta
-    eta: NonNegative = cover.RadioEnergyParams.eta
-    exponent: Positive = cover.RadioEnergyParams.n
+    gamma: JoulesPerBit = cover.RadioEnergyParams.gamma
+    beta: JoulesPerBit = cover.RadioEnergyParams.beta
+    eta: JoulesPerBit = cover.RadioEnergyParams.eta
+    exponent: Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] = cover.RadioEnergyParams.n
     budget: Positive = math.inf
 
 

@@ -52,8 +52,10 @@ class World:
         self.index: dict[str, int] = {}
         self.agents: dict[str, WorldAgent] = {}
         self.poses = np.zeros((0, 3))
-        self.executed = np.zeros((0, 2))
-        self.actuations = np.zeros((0, 2))
+        self.executed = np.zeros((0, bodies.ACTUATION_WIDTH))
+        self.actuations = np.zeros((0, bodies.ACTUATION_WIDTH))
+        #: Per agent (ids order): the velocity (m/s) of the bodies that keep one (``quadrotor``).
+        self.velocity = np.zeros((0, 2))
         #: Per agent (ids order): whether its last move was stopped by an obstacle or the
         #: boundary of a ``[coverage]`` mission (the world's truth; never set without one).
         self.blocked = np.zeros(0, dtype=bool)
@@ -90,8 +92,9 @@ class World:
         self.index[spec.id] = len(self.ids)
         self.ids.append(spec.id)
         self.poses = np.concatenate([self.poses, np.asarray(pose, dtype=float).reshape(1, 3)])
-        self.executed = np.concatenate([self.executed, np.zeros((1, 2))])
-        self.actuations = np.concatenate([self.actuations, np.zeros((1, 2))])
+        self.executed = np.concatenate([self.executed, np.zeros((1, bodies.ACTUATION_WIDTH))])
+        self.actuations = np.concatenate([self.actuations, np.zeros((1, bodies.ACTUATION_WIDTH))])
+        self.velocity = np.concatenate([self.velocity, np.zeros((1, 2))])
         self.blocked = np.concatenate([self.blocked, np.zeros(1, dtype=bool)])
         return agent
 
@@ -103,6 +106,7 @@ class World:
         self.poses = np.delete(self.poses, i, axis=0)
         self.executed = np.delete(self.executed, i, axis=0)
         self.actuations = np.delete(self.actuations, i, axis=0)
+        self.velocity = np.delete(self.velocity, i, axis=0)
         self.blocked = np.delete(self.blocked, i)
         self.index = {a: k for k, a in enumerate(self.ids)}
 
@@ -122,7 +126,7 @@ class World:
         for agent, value in actuations.items():
             i = self.index.get(agent)
             if i is not None:
-                a = np.zeros(2) if value is None else np.asarray(value, dtype=float)[:2]
+                a = np.zeros(2) if value is None else np.asarray(value, dtype=float)[:bodies.ACTUATION_WIDTH]
                 self.actuations[i, : len(a)] = a
                 self.actuations[i, len(a):] = 0.0
 
@@ -138,9 +142,15 @@ class World:
             if name == "static" or not group:
                 continue
             specs = [self.agents[self.ids[i]].spec for i in group]
-            poses, executed = advance(self.poses[group], self.actuations[group], specs, dt, self.rng)
+            actuations = self.actuations[group][:, :getattr(advance, "actuation_width", 2)]
+            if getattr(advance, "velocity", False):
+                poses, executed, self.velocity[group] = advance(self.poses[group], actuations, specs, dt, self.rng,
+                                                                self.velocity[group])
+            else:
+                poses, executed = advance(self.poses[group], actuations, specs, dt, self.rng)
             self.poses[group] = poses
-            self.executed[group] = executed
+            self.executed[group] = 0.0
+            self.executed[np.ix_(group, range(executed.shape[1]))] = executed
         if before is not None:
             self._stop_at_obstacles(before)
         self.tick += 1

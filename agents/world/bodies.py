@@ -10,6 +10,16 @@ drawn in the world's agent order, so the run stays a function of the seed.
   N(0, motion_speed_noise), N(0, motion_turn_noise), integrated by Eq. 29.
 - ``holonomic``: a velocity ``[vx, vy]`` (m/s) executed exactly; theta follows the direction of
   motion (unchanged while still). ``v`` is the speed, ``omega`` the turn of the heading per s.
+- ``quadrotor``: the planar quadrotor at constant altitude (Sec. 3.5.3,
+  :mod:`agents.localization.quadrotor`): actuations ``[phi, theta, r]`` (roll, pitch in rad, yaw
+  rate in rad/s) executed with N(0, motion_speed_noise) on roll and pitch and
+  N(0, motion_turn_noise) on the yaw rate, integrated by :func:`~agents.localization.quadrotor.step`;
+  its velocity is state the world keeps (``velocity = True``: the model takes and returns it);
+  executed (n, 3) is the inputs as flown (the odometry sensor's input).
+
+A model's function reads ``actuation_width`` actuation values (its attribute; 2 if it has none),
+and one with ``velocity = True`` is called ``advance(poses, actuations, agents, dt, rng, velocity)``
+with the bodies' velocities (n, 2) and returns ``(poses, executed, velocity)``.
 """
 
 from __future__ import annotations
@@ -19,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.localization import unicycle, wrap_angle
+from agents.localization import quadrotor, unicycle, wrap_angle
 
 
 def advance_static(poses: np.ndarray, actuations: np.ndarray, agents: Sequence[Any], dt: float,
@@ -58,11 +68,33 @@ def advance_holonomic(poses: np.ndarray, actuations: np.ndarray, agents: Sequenc
     return out, np.stack([speed, turn], axis=-1) if len(poses) else np.zeros((0, 2))
 
 
+def advance_quadrotor(poses: np.ndarray, actuations: np.ndarray, agents: Sequence[Any], dt: float,
+                      rng: np.random.Generator, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Planar quadrotors (Sec. 3.5.3): ``actuations`` (n, 3) ``[phi, theta, r]``, ``velocity``
+    (n, 2) -> (poses (n, 3), inputs as flown (n, 3), velocity (n, 2))."""
+    n = len(poses)
+    noise = rng.standard_normal((n, 3))  # one fixed-shape draw per tick, as the unicycles'
+    if not n:
+        return poses, np.zeros((0, 3)), velocity
+    tilt = np.sqrt([a.motion_speed_noise for a in agents])
+    turn = np.sqrt([a.motion_turn_noise for a in agents])
+    flown = actuations[:, :3] + noise * np.stack([tilt, tilt, turn], axis=-1)
+    state = quadrotor.step(np.concatenate([poses, velocity], axis=1), flown, dt)
+    return state[:, :3], flown, state[:, 3:]
+
+
+advance_quadrotor.velocity = True  # type: ignore[attr-defined]
+advance_quadrotor.actuation_width = 3  # type: ignore[attr-defined]
+
+#: Actuation values a body model reads (the widest: the quadrotor's three).
+ACTUATION_WIDTH = 3
+
 #: Body model name -> advance function: the built-in ones, then those registered by plug-ins.
 MODELS = {
     "static": advance_static,
     "unicycle": advance_unicycle,
     "holonomic": advance_holonomic,
+    "quadrotor": advance_quadrotor,
 }
 
 

@@ -6,8 +6,8 @@ sender-side facts the receivers cannot know (each needs every message of a sende
 position):
 
 - **queueing** (``[radio.capacity]``, and a ``[[radio.links]]`` table's own ``bits_per_tick``
-  for the unicasts on that link): each sender's FIFO (:class:`bus.radio.SenderQueue`) gives a
-  message its wait in ticks, or :data:`bus.channel.QUEUE_FULL`;
+  for the unicasts on that link, after the sender's): each FIFO (:class:`bus.radio.SenderQueue`)
+  gives a message its wait in ticks, or :data:`bus.channel.QUEUE_FULL`;
 - **energy** (``[radio.energy]``, thesis Appendix A): a message sent costs its sender
   ``gamma b + beta b d^n`` (d: to its addressee, or to the farthest agent in range for a
   broadcast; 0 if none), and each agent it is addressed to (every one in range, for a
@@ -62,15 +62,18 @@ class Medium:
         return queue
 
     def _wait(self, sent_at: int, src: str, dst: str, bits: int) -> int:
-        """The message's wait in its link's queue (if the link has one), then its sender's."""
+        """The message's wait in its sender's queue, then in its link's own (if it has one).
+
+        The sender's FIFO comes first: the ticks its messages leave it at never decrease, so the
+        link's FIFO is offered them in order (a queue takes its ticks in order only)."""
         wait = 0
-        own = self.overrides.bits_per_tick(src, dst) if dst != "*" else None
-        if own is not None:
-            wait = self._queue((src, dst), own).offer(sent_at, [bits])[0]
+        if self.capacity is not None:
+            wait = self._queue(src, self.capacity.bits_per_tick).offer(sent_at, [bits])[0]
             if wait < 0:
                 return channel.QUEUE_FULL
-        if self.capacity is not None:
-            more = self._queue(src, self.capacity.bits_per_tick).offer(sent_at + wait, [bits])[0]
+        own = self.overrides.bits_per_tick(src, dst) if dst != "*" else None
+        if own is not None:
+            more = self._queue((src, dst), own).offer(sent_at + wait, [bits])[0]
             if more < 0:
                 return channel.QUEUE_FULL
             wait += more

@@ -5,7 +5,8 @@ whose behaviour needs the sensor) and fills fields of their :class:`bus.messages
 comes from the world's RNG in one fixed-shape draw per model and tick, in reader order.
 
 - ``odometry``: the executed ``(v, omega)`` of the last step + N(0, speed_noise),
-  N(0, turn_noise) (the reader's ``Robot`` noises); none at an agent's first tick.
+  N(0, turn_noise) (the reader's ``Robot`` noises); for a ``quadrotor`` body its inputs as flown
+  ``(phi, theta, r)`` + noise (:func:`quadrotor_odometry`); none at an agent's first tick.
 - ``bearings``: the bearing (reader frame, counter-clockwise) to every beacon within
   ``sensors.range`` and ``|bearing| <= sensors.fov / 2`` whose sight line no ``sensors.occluders``
   polygon blocks, + N(0, sensors.bearing_var), sorted by beacon id; a beacon does not see itself.
@@ -27,26 +28,43 @@ from typing import Any
 
 import numpy as np
 
-from agents.localization import bearings_to, occlusion, wrap_angle
+from agents.localization import bearings_to, occlusion, quadrotor, wrap_angle
 from bus.messages import Bearing
 
 
 def read_odometry(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
     """``odometry`` of each reader (indices into ``world.ids``)."""
     noise = world.rng.standard_normal((len(readers), 2))
+    flying = [k for k, i in enumerate(readers) if world.agents[world.ids[i]].body == "quadrotor"]
+    # the quadrotors' third input takes a draw of its own, after the others': without one the
+    # stream is what it always was
+    tilt = dict(zip(flying, world.rng.standard_normal(len(flying)).tolist())) if flying else {}
     out = []
     for k, i in enumerate(readers):
         agent = world.agents[world.ids[i]]
         if world.tick <= agent.joined:
             out.append({})
             continue
-        v, omega = world.executed[i]
         spec = agent.spec
+        if k in tilt:
+            out.append({"odometry": quadrotor_odometry(world.executed[i], spec, (noise[k, 0], tilt[k], noise[k, 1]))})
+            continue
+        v, omega = world.executed[i][:2]
         out.append({"odometry": (
             float(v + noise[k, 0] * math.sqrt(getattr(spec, "speed_noise", 0.0))),
             float(omega + noise[k, 1] * math.sqrt(getattr(spec, "turn_noise", 0.0))),
         )})
     return out
+
+
+def quadrotor_odometry(flown: Sequence[float], spec: Any, noise: Sequence[float]) -> tuple[float, float, float]:
+    """A quadrotor's measured inputs (phi, theta, r): the inputs as flown + N(0, tilt variance)
+    on roll and pitch and N(0, yaw rate variance) on r (the robot's ``tilt_noise`` and
+    ``yaw_rate_noise``; :data:`agents.localization.quadrotor.TILT_VAR` / ``YAW_RATE_VAR`` if unset)."""
+    tilt = spec.tilt_noise if spec.tilt_noise is not None else quadrotor.TILT_VAR
+    yaw = spec.yaw_rate_noise if spec.yaw_rate_noise is not None else quadrotor.YAW_RATE_VAR
+    return (float(flown[0] + noise[0] * math.sqrt(tilt)), float(flown[1] + noise[1] * math.sqrt(tilt)),
+            float(flown[2] + noise[2] * math.sqrt(yaw)))
 
 
 def read_bearings(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:

@@ -1,4 +1,4 @@
-"""``swarm bench {localization,deployment,coverage,swarm,floor,replay}``: benchmarks.
+"""``swarm bench {localization,deployment,coverage,swarm,floor,replay,sweep}``: benchmarks.
 
 A benchmark prints ratios measured side by side in one run (never a timed test). Each bench
 module exposes ``run(**options) -> dict`` and ``format_table(result) -> str``.
@@ -19,6 +19,7 @@ BENCHES = {
     "swarm": "launcher.bench_swarm",
     "floor": "launcher.bench_floor",
     "replay": "launcher.bench_replay",
+    "sweep": "launcher.bench_sweep",
 }
 
 
@@ -49,6 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              help="also run it with path loss and shadowing instead of the range disk: RTF side by side")
             sub.add_argument("--no-open-run", dest="access", action="store_false",
                              help="skip the second run without authentication and ACL (their cost, side by side)")
+        if name == "sweep":
+            sub.add_argument("--jobs", type=positive_int, default=2, help="jobs of the --inproc leg (default: 2, at most the cores)")
         sub.set_defaults(func=_run)
 
 
@@ -60,6 +63,8 @@ def _run(args: argparse.Namespace) -> int:
                        topologies=args.topology, tls=args.tls, propagation=args.propagation)
     elif args.bench == "floor":
         options.update(agents=args.agents, active=args.active)
+    elif args.bench == "sweep":
+        options.update(jobs=args.jobs)
     result = module.run(**options)
     print(json.dumps(result, indent=2) if args.json else module.format_table(result))
     return 0

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from launcher.commands.arguments import bindable, endpoint, host_count, port, positive_float, reachable, seed, topology
 from launcher.errors import UsageError
+from launcher.generator import add_arguments
 from launcher.progress import TickProgress
 
 #: ``swarm run``/``demo`` exit codes (documented in the README): 0 the run completed cleanly,
@@ -51,9 +52,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     demo = subparsers.add_parser("demo", help="run the embedded default scenario and record it")
     _common(demo)
     demo.set_defaults(func=_demo)
-    run = subparsers.add_parser("run", help="run a scenario file and record it")
-    run.add_argument("scenario", type=Path, help="scenario TOML file")
+    run = subparsers.add_parser("run", help="run a scenario file (or a generated swarm: --beacons/--robots) and record it")
+    run.add_argument("scenario", type=Path, nargs="?", default=None,
+                     help="scenario TOML file (leave it out with --beacons/--robots: a generated swarm)")
     _common(run)
+    add_arguments(run.add_argument_group(
+        "a generated swarm instead of a file",
+        "the scenario `swarm new` writes for the same options (--seed and --duration above feed it too), run without a file"),
+        seed_and_duration=False)
     run.set_defaults(func=_run)
 
 
@@ -207,7 +213,20 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    """``swarm run SCENARIO.toml``: a scenario file, validated before any process starts."""
+    """``swarm run SCENARIO.toml``: a scenario file, validated before any process starts; or
+    ``swarm run --beacons N --robots M ...``: the scenario ``swarm new`` would write (exactly
+    one of the two)."""
     from agents import scenario as scn
+    from launcher import generator
 
-    return launch(scn.load(args.scenario), args)
+    generated = args.beacons is not None or args.robots is not None
+    if args.scenario is not None and generated:
+        raise UsageError(f"{args.scenario}: a scenario file or --beacons/--robots (a generated swarm), not both")
+    if args.scenario is None and not generated:
+        raise UsageError("no scenario: give a scenario file, or --beacons N and/or --robots M for a generated swarm")
+    if args.scenario is not None:
+        stray = generator.given(args)
+        if stray:
+            raise UsageError(f"{stray[0]}: only for a generated swarm (--beacons/--robots), not with a scenario file")
+        return launch(scn.load(args.scenario), args)
+    return launch(generator.scenario(generator.options_from_args(args)), args)
