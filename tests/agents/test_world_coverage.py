@@ -72,7 +72,7 @@ def test_a_robot_driving_into_an_obstacle_stops_before_it_and_is_blocked():
         assert not world.blocked[world.index["b1"]]
     assert world.blocked[i]
     assert xs[-1] == pytest.approx(0.5 - 1e-9, abs=1e-12)  # against the box, not pushed through
-    np.testing.assert_allclose(world.executed[i], [0.5, 0.0], atol=1e-12)  # the wheels still turned
+    np.testing.assert_allclose(world.executed[i], [0.5, 0.0, 0.0], atol=1e-12)  # the wheels still turned (v, omega; no third input)
     # Turning away: a quarter turn in place (heading as the body model gives it), then up and free.
     step(world, {"r1": wheels(0.0, math.pi / 2 / s.dt, robot)})
     assert world.poses[i, 2] == pytest.approx(math.pi / 2) and not world.blocked[i]
