@@ -81,7 +81,7 @@ from agents.deployment import params as deploy
 from agents.localization import params as thesis
 from agents import polygon
 from bus import radio as radio_model
-__all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_LINK_OVERRIDES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Decibel", "Bits", "JoulesPerBit", "Propagation", "Capacity", "Jitter", "Collisions", "Energy", "LinkOverride", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "MAX_FAULTS", "MAX_HANG_S", "MAX_SLOW_MS", "KillFault", "RestartFault", "HangFault", "RaiseFault", "DisplaceFault", "KidnapFault", "BlindFault", "SlipFault", "JamFault", "CorruptFault", "SlowFault", "Fault", "FAULT_KINDS", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
+__all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_LINK_OVERRIDES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Decibel", "Bits", "JoulesPerBit", "Propagation", "DEFAULT_QUEUE", "Capacity", "Jitter", "Collisions", "Energy", "LinkOverride", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "MAX_FAULTS", "MAX_HANG_S", "MAX_SLOW_MS", "KillFault", "RestartFault", "HangFault", "RaiseFault", "DisplaceFault", "KidnapFault", "BlindFault", "SlipFault", "JamFault", "CorruptFault", "SlowFault", "Fault", "FAULT_KINDS", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi
 
@@ -369,13 +369,17 @@ class Propagation(_Schema):
     reference_bits: Bits = radio_model.DEFAULT_REFERENCE_BITS
 
 
+#: Messages a radio FIFO holds waiting by default (``[radio.capacity]``'s ``queue``; a link's own FIFO).
+DEFAULT_QUEUE = 16
+
+
 class Capacity(_Schema):
     """What a radio can send (``[radio.capacity]``): ``bits_per_tick`` per sender through a FIFO
     of at most ``queue`` waiting messages (one that finds it full is dropped, reason ``queue``),
     and optionally ``receive_bits_per_tick`` per receiver (its own FIFO of ``queue``)."""
 
     bits_per_tick: Bits
-    queue: Count = 16
+    queue: Count = DEFAULT_QUEUE
     receive_bits_per_tick: Bits | None = None
 
 

@@ -30,6 +30,7 @@ from typing import Any
 
 import msgspec
 
+from agents import scenario as scn
 from bus import channel, radio
 
 
@@ -58,7 +59,7 @@ class Medium:
     def _queue(self, key: Any, bits_per_tick: int) -> radio.SenderQueue:
         queue = self._queues.get(key)
         if queue is None:
-            queue = self._queues[key] = radio.SenderQueue(bits_per_tick, self.capacity.queue if self.capacity else 16)
+            queue = self._queues[key] = radio.SenderQueue(bits_per_tick, self.capacity.queue if self.capacity else scn.DEFAULT_QUEUE)
         return queue
 
     def _wait(self, sent_at: int, src: str, dst: str, bits: int) -> int:
