@@ -21,7 +21,7 @@ from typing import Any
 from agents import agent as agent_entry
 from agents import scenario as scn
 from agents.world.clock import Clock
-from bus import keys, messages
+from bus import cpu, keys, messages
 from bus.inproc import Hub
 from bus.lockstep import AgentCrashed
 from launcher.faults import expected_crashes
@@ -68,7 +68,9 @@ def execute_inproc(
     realtime: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> RunResult:
-    """Run scenario ``s`` in this process, recording to ``out`` (see the module docstring)."""
+    """Run scenario ``s`` in this process, recording to ``out`` (see the module docstring).
+    Raises :class:`bus.cpu.KernelsNotPinned` where this interpreter's numpy would give other bits."""
+    cpu.require_pinned(f"an in-process run of {s.name!r}")
     s = scn.with_behaviours(s)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -77,7 +79,7 @@ def execute_inproc(
     run = run_id(s)
     t0 = time.monotonic()
     writer = RecordingWriter(out)
-    writer.add_metadata("run", {"run": run, **metadata(s, run)})
+    writer.add_metadata("run", {"run": run, **metadata(s, run, in_process=True)})
     for name, data in scn.attachments(s).items():
         writer.add_attachment(name, data, media_type="application/toml" if name.endswith(".toml") else "application/octet-stream")
     sink = Sink(writer, run)

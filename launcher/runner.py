@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import platform
 import queue
 import secrets
 import signal
@@ -27,7 +28,7 @@ from typing import Any
 
 import msgspec
 
-from bus import keys, messages
+from bus import cpu, keys, messages
 from bus.messages import AssignRouter, Release, StartAgents
 from bus.tls import Authority
 from agents import scenario as scn
@@ -194,8 +195,11 @@ def placement(ids: Sequence[str], n_hosts: int, here: frozenset[str] | set[str] 
 
 
 def metadata(s: scn.Scenario, run: str, hosts: Sequence[Host] | None = None,
-             here: frozenset[str] | set[str] = frozenset(), topology: str | None = None, tls: bool = False) -> dict[str, str]:
-    """The run's ``run`` metadata record: scenario facts, run id, package versions; across
+             here: frozenset[str] | set[str] = frozenset(), topology: str | None = None, tls: bool = False,
+             in_process: bool = False) -> dict[str, str]:
+    """The run's ``run`` metadata record: scenario facts, run id, package versions, numpy's kernels
+    (this process's ``in_process``, else its children's: :func:`bus.cpu.kernels`), the machine's
+    architecture and C library (what else the bits depend on); across
     ``hosts``, which agents each runs (JSON: host name -> agent ids, :func:`placement`); with
     several routers, how they link (``topology``, and ``tls`` ``"mutual"`` over TLS)."""
     import json
@@ -210,9 +214,14 @@ def metadata(s: scn.Scenario, run: str, hosts: Sequence[Host] | None = None,
         meta["topology"] = topology
     if tls:
         meta["tls"] = "mutual"
-    for dist in ("beaconswarm", "eclipse-zenoh", "numpy", "msgspec", "mcap"):
+    for dist in ("beaconswarm", "eclipse-zenoh", "numpy", "scipy", "filterpy", "msgspec", "mcap"):
         with contextlib.suppress(dist_metadata.PackageNotFoundError):
             meta[f"version.{dist}"] = dist_metadata.version(dist)
+    meta["version.numpy.kernels"] = cpu.kernels(children=not in_process)
+    meta["version.machine"] = platform.machine()
+    libc, libc_version = platform.libc_ver()
+    if libc:
+        meta["version.libc"] = f"{libc} {libc_version}"
     return meta
 
 

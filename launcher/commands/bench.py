@@ -1,4 +1,4 @@
-"""``swarm bench {localization,deployment,coverage,swarm,floor,replay,sweep}``: benchmarks.
+"""``swarm bench {localization,deployment,coverage,swarm,floor,replay,sweep,kernels}``: benchmarks.
 
 A benchmark prints ratios measured side by side in one run (never a timed test). Each bench
 module exposes ``run(**options) -> dict`` and ``format_table(result) -> str``.
@@ -20,6 +20,7 @@ BENCHES = {
     "floor": "launcher.bench_floor",
     "replay": "launcher.bench_replay",
     "sweep": "launcher.bench_sweep",
+    "kernels": "launcher.bench_kernels",
 }
 
 
@@ -31,8 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         sub = inner.add_parser(name, help=f"the {name} benchmark")
         sub.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
         sub.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
-        if name in ("swarm", "floor"):
-            default = 100 if name == "swarm" else 1000
+        if name in ("swarm", "floor", "kernels"):
+            default = {"swarm": 100, "floor": 1000, "kernels": 300}[name]
             sub.add_argument("--agents", type=positive_int, default=default, help=f"number of agents (default: {default})")
         if name == "floor":
             sub.add_argument("--active", type=positive_int, default=None,
@@ -63,6 +64,8 @@ def _run(args: argparse.Namespace) -> int:
                        topologies=args.topology, tls=args.tls, propagation=args.propagation)
     elif args.bench == "floor":
         options.update(agents=args.agents, active=args.active)
+    elif args.bench == "kernels":
+        options.update(agents=args.agents)
     elif args.bench == "sweep":
         options.update(jobs=args.jobs)
     result = module.run(**options)
