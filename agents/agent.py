@@ -8,11 +8,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from agents import behaviours
-from agents import scenario as scn
-from agents.scenario.stored import Stored, resolve
-from bus import channel, lockstep
-from bus.messages import Join
+from beaconswarm.agents import behaviours
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario.stored import Stored, resolve
+from beaconswarm.bus import channel, lockstep
+from beaconswarm.bus.messages import Join
 
 
 def find(s: scn.Scenario, agent_id: str) -> tuple[Any, str]:
@@ -29,7 +29,7 @@ def find(s: scn.Scenario, agent_id: str) -> tuple[Any, str]:
 def core(transport: Any, s: scn.Scenario, agent: Any, kind: str, join_ns: int = 0) -> lockstep.AgentCore:
     """The protocol core of ``agent`` (its behaviour built by the registry's factory), with the
     scenario's ``raise`` and ``slow`` faults of this agent from the tick it joins at."""
-    from agents.scenario import faults
+    from beaconswarm.agents.scenario import faults
 
     spec = behaviours.get(agent.behaviour.__struct_config__.tag)
     joined = round(join_ns / (s.dt * 1e9))

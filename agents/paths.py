@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.scenario.schema import TAU, Robot, ThesisPath
+from beaconswarm.agents.scenario.schema import TAU, Robot, ThesisPath
 
 
 class Command(NamedTuple):

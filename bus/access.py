@@ -29,7 +29,7 @@ from typing import Any
 
 import msgspec
 
-from bus import keys
+from beaconswarm.bus import keys
 
 #: Identities for agents that join at run time (the ACL cannot grow after the router starts).
 JOINERS = 256

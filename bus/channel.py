@@ -54,10 +54,10 @@ import msgspec
 import numpy as np
 from scipy.spatial import cKDTree
 
-from bus import radio as models
+from beaconswarm.bus import radio as models
 
 if TYPE_CHECKING:  # the scenario schema, for type hints only
-    from agents.scenario import Partition, Radio
+    from beaconswarm.agents.scenario.schema import Partition, Radio
 
 OUT_OF_RANGE_REASON = "out_of_range"
 PARTITION_REASON = "partition"

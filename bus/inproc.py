@@ -21,8 +21,8 @@ from typing import Any, Protocol, TypeVar
 
 import msgspec
 
-from bus import codec, keys
-from bus.transport import decode_counted
+from beaconswarm.bus import codec, keys
+from beaconswarm.bus.transport import decode_counted
 
 T = TypeVar("T")
 

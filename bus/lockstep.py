@@ -33,10 +33,11 @@ from typing import Any, Protocol
 import msgspec
 import numpy as np
 
-from bus import channel, keys, radio
-from bus.channel import Decision, Link
-from bus.transport import reject_counted
-from bus.messages import (
+from beaconswarm.agents.scenario.ids import spawned_id
+from beaconswarm.bus import channel, keys, radio
+from beaconswarm.bus.channel import Decision, Link
+from beaconswarm.bus.transport import reject_counted
+from beaconswarm.bus.messages import (
     ChannelReport,
     Done,
     Event,
@@ -404,7 +405,7 @@ class AgentCore:
         spawn = []
         for request in result.spawn:
             self.spawned += 1
-            spawn.append(Spawn(id=f"{me}.{self.spawned}", kind=request.kind, spec=dict(request.spec), here=request.here))  # type: ignore[arg-type]
+            spawn.append(Spawn(id=spawned_id(me, self.spawned), kind=request.kind, spec=dict(request.spec), here=request.here))  # type: ignore[arg-type]
         due = self.inbox.next_due(tick)
         timer = result.wake if result.wake is not None and result.wake > tick else None
         wake = min((w for w in (due, timer) if w is not None), default=None)
@@ -563,7 +564,7 @@ def run_agent(bus: Any, core: AgentCore, stop: threading.Event | None = None,
 def serve(connect: str, run: str, core_factory: Callable[[Any], AgentCore]) -> str:
     """Body of one agent process: open a session to ``connect``, build the agent's core on it
     (``core_factory(bus)``), run it until released (or SIGTERM), close everything."""
-    from bus import session
+    from beaconswarm.bus import session
 
     stop = threading.Event()
     install_stop_signals(stop)

@@ -29,9 +29,9 @@ from typing import Any, Literal
 
 import msgspec
 
-from bus import keys
-from bus.channel import Link
-from bus.tls import Identity
+from beaconswarm.bus import keys
+from beaconswarm.bus.channel import Link
+from beaconswarm.bus.tls import Identity
 
 ProcessKind = Literal["world", "beacon", "robot", "launcher", "recorder"]
 

@@ -19,10 +19,10 @@ from collections.abc import Callable, Iterator, Sequence
 import msgspec
 import zenoh
 
-from bus import codec, keys
-from bus.access import Link, dictionary_file, endpoint_of
-from bus.tls import Identity, zenoh_settings
-from bus.transport import T, decode_counted
+from beaconswarm.bus import codec, keys
+from beaconswarm.bus.access import Link, dictionary_file, endpoint_of
+from beaconswarm.bus.tls import Identity, zenoh_settings
+from beaconswarm.bus.transport import T, decode_counted
 
 #: Wall ms a client keeps trying to reach its router (it may still be coming up).
 CONNECT_TIMEOUT_MS = 30000

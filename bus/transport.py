@@ -17,7 +17,7 @@ import sys
 
 import msgspec
 
-from bus import codec
+from beaconswarm.bus import codec
 
 T = TypeVar("T")
 

@@ -1,5 +1,5 @@
 """The swarm CLI, runs over processes or in one, hosts, scenario authoring, the lab."""
 
-from bus import cpu as _cpu
+from beaconswarm.bus import cpu as _cpu
 
 _cpu.pin()  # before anything imports numpy (bus.cpu): the same kernels, so the same digest, on every CPU

@@ -16,10 +16,10 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from launcher.errors import UsageError
+from beaconswarm.launcher.errors import UsageError
 
 #: The package searched for commands.
-COMMANDS_PACKAGE = "launcher.commands"
+COMMANDS_PACKAGE = "beaconswarm.launcher.commands"
 #: These come first, in this order (the order of ``swarm --help``); any other command follows
 #: alphabetically.
 FIRST_COMMANDS = ("run", "inspect", "recover", "experiment", "bench")

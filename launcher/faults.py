@@ -12,8 +12,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from agents import scenario as scn
-from agents.scenario.faults import fault_tick
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario.faults import fault_tick
 
 
 def expected_crashes(s: scn.Scenario) -> set[str]:

@@ -8,7 +8,7 @@ the run of the file ``swarm new`` writes (same digest). Every random draw comes 
 ``numpy.random.default_rng(seed)`` in a fixed order: the same options give the same bytes.
 
 Defaults hold at any size: an auto-sized mission has one beacon per ``CELL_M``^2 = 0.25 m^2 (the
-density of :func:`launcher.bench_swarm.swarm_scenario`); sensor and radio range are twice the
+density of :func:`launcher.scenarios.sized.swarm_scenario`); sensor and radio range are twice the
 beacon pitch (``RANGE_M / CELL_M``, the bench's), widened until every point of the mission has 3
 beacons in range; beacon variance, coverage grid, radius and speed scale with the mission.
 
@@ -26,12 +26,12 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from launcher.errors import UsageError
+from beaconswarm.launcher.errors import UsageError
 
 if TYPE_CHECKING:
     import numpy as np
 
-    from agents import scenario as scn
+    from beaconswarm.agents import scenario as scn
 
 #: Beacon layouts (``--layout``): an equilateral-triangle lattice, uniform random positions, or a
 #: square grid jittered by +-JITTER of its pitch.
@@ -110,7 +110,7 @@ class Options:
 @dataclass(frozen=True)
 class Generated:
     """A generated scenario: the resolved options, the scenario as its file says it (behaviours
-    unresolved, like :func:`launcher.bench_swarm.swarm_scenario`'s) and the comment lines of each
+    unresolved, like :func:`launcher.scenarios.sized.swarm_scenario`'s) and the comment lines of each
     section of its TOML (``header``, ``mission``, ``beacons``, ``robots``, ``sensors``, ``radio``,
     ``deployment``, ``coverage``)."""
 
@@ -148,7 +148,7 @@ def add_arguments(parser: argparse._ActionsContainer, *, seed_and_duration: bool
     parser.add_argument("--coverage", action="store_true", help="add a [coverage] table (the same as --paths coverage)")
     parser.add_argument("--name", default=None, help="scenario name (default <mission>-b<N>-r<M>)")
     if seed_and_duration:
-        from launcher.commands.arguments import positive_float, seed
+        from beaconswarm.launcher.commands.arguments import positive_float, seed
 
         parser.add_argument("--seed", type=seed, default=None, help="seed of the placement and of the run (default 0)")
         parser.add_argument("--duration", type=positive_float, default=None,
@@ -196,7 +196,7 @@ def _count(value: Any, option: str) -> int:
 def _auto_size(kind: str, beacons: int, robots: int) -> float:
     """Side of a built-in mission, m: one beacon (or robot, if more) per CELL_M^2, and at least
     MIN_WIDTH across its narrowest part; rounded up to 3 significant digits."""
-    from launcher.bench_swarm import CELL_M
+    from beaconswarm.launcher.scenarios.sized import CELL_M
 
     area_per_side2, narrow_per_side = _SHAPE[kind]
     side = max(math.sqrt(CELL_M**2 * max(beacons, robots, 1) / area_per_side2), MIN_WIDTH / narrow_per_side)
@@ -208,8 +208,8 @@ def resolve(o: Options) -> Options:
     the option: a negative count, no agent, more than ``MAX_AGENTS``, ``--deployment`` with fewer
     than 3 beacons, coverage without robots, an unknown layout / paths / mission / radio, a size
     <= 0 (or with a mission file), a seed, duration or name out of the schema's bounds."""
-    from agents.scenario.schema import MAX_AGENTS, MAX_COORDINATE, MAX_DURATION, MAX_NAME_LENGTH, MAX_SEED, MAX_TICKS
-    from bus.keys import check_name
+    from beaconswarm.agents.scenario.schema import MAX_AGENTS, MAX_COORDINATE, MAX_DURATION, MAX_NAME_LENGTH, MAX_SEED, MAX_TICKS
+    from beaconswarm.bus.keys import check_name
 
     beacons, robots = _count(o.beacons, "--beacons"), _count(o.robots, "--robots")
     if beacons + robots == 0:
@@ -295,7 +295,7 @@ class _Region:
         ``margin`` m from every wall: (P,) bool. In chunks, so that P x K stays small."""
         import numpy as np
 
-        from agents import polygon
+        from beaconswarm.agents import polygon
 
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         out = np.zeros(len(pts), dtype=bool)
@@ -333,8 +333,8 @@ def read_mission_file(path: str) -> tuple[list[list[float]], list[list[list[floa
 
     import numpy as np
 
-    from agents import polygon
-    from agents.scenario.schema import MAX_COORDINATE, MAX_FILE_BYTES, MAX_OBSTACLES, MAX_VERTICES
+    from beaconswarm.agents import polygon
+    from beaconswarm.agents.scenario.schema import MAX_COORDINATE, MAX_FILE_BYTES, MAX_OBSTACLES, MAX_VERTICES
 
     where = f"--mission: {path}"
     try:
@@ -388,7 +388,7 @@ def read_mission_file(path: str) -> tuple[list[list[float]], list[list[list[floa
 def _region(mission: list[list[float]], obstacles: list[list[list[float]]]) -> _Region:
     import numpy as np
 
-    from agents import polygon
+    from beaconswarm.agents import polygon
 
     m = polygon.validate_polygon(np.asarray(mission, dtype=float), "mission")
     obs = tuple(polygon.validate_polygon(np.asarray(o, dtype=float), "obstacle") for o in obstacles)
@@ -451,7 +451,7 @@ def _keep_inner(region: _Region, points: np.ndarray, n: int) -> tuple[np.ndarray
     Returns (points (n, 2), how many were left out)."""
     import numpy as np
 
-    from agents import polygon
+    from beaconswarm.agents import polygon
 
     wall = polygon.distance_to_boundary(region.mission, points)
     for o in region.obstacles:
@@ -465,7 +465,7 @@ def _beacon_positions(o: Options, region: _Region, rng: np.random.Generator) -> 
     """The beacons' positions (N, 2) in ``o.layout`` and the comment lines that say how."""
     import numpy as np
 
-    from agents.deployment.grid import lattice
+    from beaconswarm.agents.deployment.grid import lattice
 
     n = o.beacons
     if n == 0:
@@ -512,7 +512,7 @@ def _thesis_footprint() -> np.ndarray:
     (radius turn_speed x step / turn_step, to the left), which it keeps turning on."""
     import numpy as np
 
-    from agents.scenario.schema import ThesisPath
+    from beaconswarm.agents.scenario.schema import ThesisPath
 
     p = ThesisPath()
     straight = p.straight_steps * p.step * p.straight_speed
@@ -642,7 +642,7 @@ def _face_points(region: _Region, beacons: np.ndarray, r: float) -> np.ndarray:
     import numpy as np
     from scipy.spatial import cKDTree
 
-    from agents import polygon
+    from beaconswarm.agents import polygon
 
     found = [beacons, region.mission, *region.obstacles]
     pairs = cKDTree(beacons).query_pairs(2 * r, output_type="ndarray")
@@ -679,7 +679,7 @@ def _ranges(region: _Region, beacons: np.ndarray, n_agents: int) -> tuple[float,
     import numpy as np
     from scipy.spatial import cKDTree
 
-    from launcher.bench_swarm import CELL_M, RANGE_M
+    from beaconswarm.launcher.scenarios.sized import CELL_M, RANGE_M
 
     if len(beacons) < 3:
         pitch = math.sqrt(region.area / n_agents)
@@ -707,7 +707,7 @@ def generate(options: Options) -> Generated:
     Raises :class:`UsageError` naming the option for bad options."""
     import numpy as np
 
-    from agents import scenario as scn
+    from beaconswarm.agents import scenario as scn
 
     o = resolve(options)
     if o.mission in MISSIONS:
@@ -776,7 +776,7 @@ def _robots(o: Options, region: _Region, beacons: np.ndarray, pitch: float, rng:
     without 3 beacons."""
     import numpy as np
 
-    from agents import scenario as scn
+    from beaconswarm.agents import scenario as scn
 
     starts, notes = _robot_starts(o, region, beacons, rng)
     localize = len(beacons) >= 3
@@ -806,8 +806,8 @@ def _deployment(o: Options, pitch: float) -> tuple[Any, list[str]]:
     """The ``[deployment]`` table: Algorithm 5 with d_max = the anchors' pitch (m), the quality
     threshold scaled from the thesis's (0.1 m^2 at d_max = 0.25 m) by (d_max / 0.25)^2 (a ToTal
     variance grows with the square of the distances), and a budget within MAX_AGENTS."""
-    from agents import scenario as scn
-    from agents.deployment import params as deploy
+    from beaconswarm.agents import scenario as scn
+    from beaconswarm.agents.deployment import params as deploy
 
     budget = min(DEPLOYMENT_BUDGET, scn.MAX_AGENTS - o.beacons - o.robots)
     d_max = _sig(pitch, 4)
@@ -821,7 +821,7 @@ def _deployment(o: Options, pitch: float) -> tuple[Any, list[str]]:
 
 def _range_per_pitch() -> float:
     """Sensor/radio range per beacon pitch: the bench's RANGE_M / CELL_M (2)."""
-    from launcher.bench_swarm import CELL_M, RANGE_M
+    from beaconswarm.launcher.scenarios.sized import CELL_M, RANGE_M
 
     return RANGE_M / CELL_M
 
@@ -829,7 +829,7 @@ def _range_per_pitch() -> float:
 def _radio(o: Options, radio_range: float, beacons: tuple[Any, ...], robots: list[Any]) -> tuple[Any, list[str]]:
     """The ``[radio]`` of a preset and its comment lines; ``partitioned`` splits the agents at
     the median x of their starts (west half | east half) for the middle third of the run."""
-    from agents import scenario as scn
+    from beaconswarm.agents import scenario as scn
 
     notes = [f"Radio range {radio_range:g} m, the sensors': a robot hears the beacons it sees."]
     if o.radio == "lossy":
@@ -863,9 +863,9 @@ def _coverage(o: Options, region: _Region, obstacles: tuple[Any, ...], localize:
     m/s, its three density peaks) scaled to the mission's box, F3 exploration."""
     import numpy as np
 
-    from agents import polygon
-    from agents import scenario as scn
-    from agents.coverage import params as cover
+    from beaconswarm.agents import polygon
+    from beaconswarm.agents import scenario as scn
+    from beaconswarm.agents.coverage import params as cover
 
     extent = region.hi - region.lo
     scale = math.sqrt(float(np.prod(extent)))  # 1 on the unit square
@@ -895,7 +895,7 @@ def _coverage(o: Options, region: _Region, obstacles: tuple[Any, ...], localize:
 def scenario(options: Options) -> scn.Scenario:
     """What ``swarm run --beacons/--robots`` runs: the TOML ``swarm new`` writes for ``options``,
     loaded (:func:`agents.scenario.loads`), so both give the same recording digest."""
-    from agents import scenario as scn
+    from beaconswarm.agents import scenario as scn
 
     made = generate(options)
     return scn.loads(render(made), source=f"<{command_line(made.options)}>")
@@ -932,7 +932,7 @@ def _builtins(value: Any) -> Any:
 
 def _value(value: Any) -> str:
     """A TOML value on one line: dicts as inline tables, the rest as the canonical writer does."""
-    from agents.scenario.canonical import _toml_value
+    from beaconswarm.agents.scenario.canonical import _toml_value
 
     if isinstance(value, dict):
         return "{" + ", ".join(f"{k} = {_value(v)}" for k, v in value.items()) + "}"

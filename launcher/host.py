@@ -27,8 +27,8 @@ from typing import Any
 
 import msgspec
 
-from bus import codec, keys
-from bus.messages import AssignRouter, Capacity, Credentials, HostReply, Release, StartAgents
+from beaconswarm.bus import codec, keys
+from beaconswarm.bus.messages import AssignRouter, Capacity, Credentials, HostReply, Release, StartAgents
 
 #: Wall seconds the launcher waits for a worker's answer (starting a run's router and hundreds of
 #: agents is serial there too).
@@ -63,11 +63,11 @@ class Worker:
 
     def assign(self, a: AssignRouter) -> HostReply:
         """Start run ``a.run``'s router here and keep its scenario for its agents."""
-        from agents import scenario as scn
-        from agents.scenario import stored
-        from bus import session
-        from bus.access import Link, write_private
-        from launcher.runner import run_file
+        from beaconswarm.agents import scenario as scn
+        from beaconswarm.agents.scenario import stored
+        from beaconswarm.bus import session
+        from beaconswarm.bus.access import Link, write_private
+        from beaconswarm.launcher.supervisor import run_file
 
         keys.check_name(a.run, "run id")
         s = scn.with_behaviours(scn.loads(a.scenario, f"run {a.run}'s scenario"))
@@ -80,15 +80,15 @@ class Worker:
             if a.run in self.runs:
                 return HostReply(ok=False, error=f"run {a.run} is already assigned to host {self.name}")
             self.runs[a.run] = {"router": where, "stored": stored.Stored(str(path), sha256), "processes": []}
-        self._start(a.run, a.router, "bus.session.serve_router", listen=[where, linked] if a.tls else where, run=a.run,
+        self._start(a.run, a.router, "beaconswarm.bus.session.serve_router", listen=[where, linked] if a.tls else where, run=a.run,
                     process=a.router, access=a.access, also_connect=list(a.also), tls=a.tls,
                     connect=Link(a.launcher, a.credentials.user, a.credentials.password) if a.credentials.user else a.launcher)
         return HostReply(ok=True, router=linked)
 
     def start(self, request: StartAgents) -> HostReply:
         """Start ``request``'s agents on this host's router of their run."""
-        from bus.access import Link
-        from launcher.runner import AGENT_TARGET
+        from beaconswarm.bus.access import Link
+        from beaconswarm.launcher.supervisor import AGENT_TARGET
 
         with self.lock:
             run = self.runs.get(request.run)
@@ -131,8 +131,8 @@ def serve(name: str, connect: str | None = None, listen: str | None = None, addr
     one (default: this machine's address towards the mesh)."""
     import zenoh
 
-    from bus import session
-    from launcher.supervisor import Supervisor, context
+    from beaconswarm.bus import session
+    from beaconswarm.launcher.supervisor import Supervisor, context
 
     if (connect is None) == (listen is None):
         raise ValueError("a worker needs exactly one of connect (a mesh router) and listen (be the mesh router)")

@@ -18,16 +18,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from agents import agent as agent_entry
-from agents import scenario as scn
-from agents.world.clock import Clock
-from bus import cpu, keys, messages
-from bus.inproc import Hub
-from bus.lockstep import AgentCrashed
-from launcher.faults import expected_crashes
-from launcher.runner import RunResult, exited, metadata, publish_stop, run_id
-from recordings.recorder import Sink
-from recordings.writer import RecordingWriter
+from beaconswarm.agents import agent as agent_entry
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.world.clock import Clock
+from beaconswarm.bus import cpu, keys, messages
+from beaconswarm.bus.inproc import Hub
+from beaconswarm.bus.lockstep import AgentCrashed
+from beaconswarm.launcher.faults import expected_crashes
+from beaconswarm.launcher.runner import RunResult, exited, metadata, publish_stop, run_id
+from beaconswarm.recordings.recorder import Sink
+from beaconswarm.recordings.writer import RecordingWriter
 
 
 class _AgentOwner:

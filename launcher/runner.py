@@ -18,7 +18,6 @@ import platform
 import queue
 import secrets
 import signal
-import tempfile
 import sys
 import threading
 import time
@@ -28,14 +27,15 @@ from typing import Any
 
 import msgspec
 
-from bus import cpu, keys, messages
-from bus.messages import AssignRouter, Release, StartAgents
-from bus.tls import Authority
-from agents import scenario as scn
-from agents.scenario import stored
-from launcher.faults import HangSchedule, expected_crashes, parented
-from launcher.host import Mesh, MeshError, address_towards, credentials
-from launcher.netns import HOST_ROUTER_PORT, HOST_TLS_PORT, Host
+from beaconswarm.bus import cpu, keys, messages
+from beaconswarm.bus.messages import AssignRouter, Release, StartAgents
+from beaconswarm.bus.tls import Authority
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario import stored
+from beaconswarm.launcher.faults import HangSchedule, expected_crashes, parented
+from beaconswarm.launcher.host import Mesh, MeshError, address_towards, credentials
+from beaconswarm.launcher.supervisor import AGENT_TARGET, credentials_path, run_file
+from beaconswarm.launcher.netns import HOST_ROUTER_PORT, HOST_TLS_PORT, Host
 
 #: Agents connecting at once (started, liveliness token not yet seen): the router's accept
 #: queue overflows when hundreds connect in one burst.
@@ -55,9 +55,8 @@ RESTART_WAIT_S = 5.0
 #: (not seen again). The world process (~67 % of a core), not the router (launcher ~35 %),
 #: limits here. So extra routers, the way to span hosts, are opt-in (``execute(routers=n)``).
 DEFAULT_ROUTERS = 1
-#: The bodies of the world's and of every agent's process.
-WORLD_TARGET = "agents.world.process.main"
-AGENT_TARGET = "agents.agent.main"
+#: The body of the world's process (an agent's: supervisor.AGENT_TARGET).
+WORLD_TARGET = "beaconswarm.agents.world.process.main"
 
 
 class RunResult(msgspec.Struct):
@@ -122,18 +121,6 @@ def new_nonce() -> str:
     return secrets.token_hex(4)
 
 
-def run_file(run: str, suffix: str) -> Path:
-    """A file of run ``run`` in the user's private directory (``beaconswarm-<uid>`` under
-    ``$XDG_RUNTIME_DIR`` or the temporary directory), removed when the run ends."""
-    base = os.environ.get("XDG_RUNTIME_DIR") or tempfile.gettempdir()
-    return Path(base) / f"beaconswarm-{os.getuid()}" / f"{run}{suffix}"
-
-
-def credentials_path(run: str) -> Path:
-    """Where ``swarm run`` writes the observer's Zenoh client config for run ``run`` (user-only)."""
-    return run_file(run, ".json5")
-
-
 def default_out(s: scn.Scenario) -> Path:
     """``./out/<scenario>-seed<N>.mcap``."""
     return Path("out") / f"{s.name}-seed{s.seed}.mcap"
@@ -141,15 +128,15 @@ def default_out(s: scn.Scenario) -> Path:
 
 def _recorder_target() -> str | None:
     try:
-        from recordings import recorder
+        from beaconswarm.recordings import recorder
     except ImportError:
         return None
-    return "recordings.recorder.record" if hasattr(recorder, "record") else None
+    return "beaconswarm.recordings.recorder.record" if hasattr(recorder, "record") else None
 
 
 @contextlib.contextmanager
 def _router(connect: str | None, settings: dict | None, also: Sequence[str] = (), tls: Any = None) -> Iterator[str]:
-    from bus import session
+    from beaconswarm.bus import session
 
     if connect is not None:
         yield connect
@@ -228,7 +215,7 @@ def metadata(s: scn.Scenario, run: str, hosts: Sequence[Host] | None = None,
 def publish_stop(transport: Any, s: scn.Scenario, completed: int) -> None:
     """End a run: the launcher's ``Stats``, then ``control/stop`` (the recorder finishes once it
     holds every process's Stats and every message they count), at the last completed tick's time."""
-    from bus import messages
+    from beaconswarm.bus import messages
 
     end_ns = scn.tick_time_ns(s, max(completed, 0))
     transport.publish(keys.STATS, "launcher", messages.Stats(sim_ns=end_ns, process="launcher", published=transport.published(), malformed=transport.malformed))
@@ -300,10 +287,10 @@ def execute(
     a free one) as the run's observer; it enters no computation and publishes nothing.
     Raises :class:`launcher.errors.UsageError` if the run's key space is already in use there.
     """
-    from bus import access as acl
-    from bus import messages, session
-    from launcher.errors import UsageError
-    from launcher.supervisor import Supervisor, context
+    from beaconswarm.bus import access as acl
+    from beaconswarm.bus import messages, session
+    from beaconswarm.launcher.errors import UsageError
+    from beaconswarm.launcher.supervisor import Supervisor, context
 
     if hosts is not None and (connect is not None or not hosts or hosts[0].netns is not None):
         raise ValueError("hosts: a run across hosts needs the launcher's own router and host 0 to be the launcher's")
@@ -319,6 +306,16 @@ def execute(
     recorder = _recorder_target()
     if recorder is None:
         print("swarm: warning: recordings.recorder is not available; running without a recording", file=sys.stderr)
+    def router_count(hosts: list[Host] | None) -> int:
+        n = len(hosts) if hosts else 1 if connect is not None else (routers if routers is not None else DEFAULT_ROUTERS)
+        if n < 1:
+            raise ValueError(f"routers: {n} is not a positive count")
+        if tls and n < 2:
+            raise ValueError("tls: it secures the links between a run's routers, and this run has one router")
+        return n
+
+    if mesh is None:
+        router_count(hosts)  # refused before anything starts (with a mesh, once the workers are known)
     ctx = context()  # the forkserver starts before any Zenoh session exists in this process
     supervisor = Supervisor(ctx)
     agents = scn.agent_ids(s)  # grows as agents join
@@ -339,11 +336,7 @@ def execute(
             except MeshError as exc:
                 raise UsageError(str(exc)) from None
         hosts = [Host("launcher", None, address_towards(mesh))] + [Host(c.host, None, c.address) for c in offered]
-    n_routers = len(hosts) if hosts else 1 if connect is not None else (routers if routers is not None else DEFAULT_ROUTERS)
-    if n_routers < 1:
-        raise ValueError(f"routers: {n_routers} is not a positive count")
-    if tls and n_routers < 2:
-        raise ValueError("tls: it secures the links between a run's routers, and this run has one router")
+    n_routers = router_count(hosts)
     extra = [f"router{k}" for k in range(1, n_routers)]
     # A worker's agents are not this launcher's children: the ones a process fault signals run here.
     here = parented(s) if mesh is not None else set()
@@ -398,7 +391,7 @@ def execute(
         elif connect is not None:
             print(f"swarm: router {endpoint} is not this run's: its own access rules apply", file=sys.stderr, flush=True)
         if live is not None:
-            from recordings.live import LiveView
+            from beaconswarm.recordings.live import LiveView
 
             view = stack.enter_context(LiveView(link(endpoint, acl.OBSERVER), run, port=live))
             print(f"swarm: live view for Foxglove at {view.url} (Open connection > Foxglove WebSocket)",
@@ -488,7 +481,7 @@ def execute(
                 where = f"tcp/{at}:{HOST_ROUTER_PORT}" if host else session.endpoint(session.free_port())
                 # Over TLS the routers link on a port of their own; the host's agents stay on TCP.
                 linked = f"tls/{at}:{HOST_TLS_PORT if host else session.free_port()}" if authority else where
-                supervisor.start(name, "bus.session.serve_router", netns=host.netns if host else None,
+                supervisor.start(name, "beaconswarm.bus.session.serve_router", netns=host.netns if host else None,
                                  listen=[where, linked] if authority else where, connect=link(up, name), run=run,
                                  process=name, access=settings, also_connect=also,
                                  tls=authority.issue(name, [at]) if authority else None)
@@ -675,7 +668,7 @@ def execute(
 
 def recording_state(path: Path) -> tuple[bool, str]:
     """``(complete, why not)`` from the recorder's own summary in the finished file."""
-    from recordings import reader
+    from beaconswarm.recordings import reader
 
     try:
         summary = reader.metadata(path).get("recorder")

@@ -19,9 +19,11 @@ import os
 import select
 import signal
 import threading
+import tempfile
 import time
 from collections.abc import Iterable
 from multiprocessing.process import BaseProcess
+from pathlib import Path
 from typing import Any
 
 #: Modules imported once in the forkserver, shared copy-on-write by every child.
@@ -30,15 +32,17 @@ PRELOAD = [
     "scipy.spatial",
     "msgspec",
     "zenoh",
-    "bus.session",
-    "bus.lockstep",
-    "agents.scenario",
-    "agents.localization",
-    "agents.world.process",
-    "agents.agent",
+    "beaconswarm.bus.session",
+    "beaconswarm.bus.lockstep",
+    "beaconswarm.agents.scenario",
+    "beaconswarm.agents.localization",
+    "beaconswarm.agents.world.process",
+    "beaconswarm.agents.agent",
 ]
 #: Imported last by the forkserver: the children's shared work done once, the heap frozen.
-WARM = "launcher.warm"
+WARM = "beaconswarm.launcher.warm"
+#: What an agent's process runs.
+AGENT_TARGET = "beaconswarm.agents.agent.main"
 _PR_SET_PDEATHSIG = 1
 
 
@@ -47,13 +51,13 @@ def context() -> multiprocessing.context.BaseContext:
     ctx = multiprocessing.get_context("forkserver")
     preload = list(PRELOAD)
     # Every registered behaviour's module (the built-in ones and the installed plug-ins').
-    from agents import behaviours
+    from beaconswarm.agents import behaviours
 
     behaviours.discover()
     preload += sorted({behaviours.get(name).factory.__module__ for name in behaviours.names()} - {"__main__"})
     with contextlib.suppress(ImportError):
-        importlib.import_module("recordings.recorder")
-        preload.append("recordings.recorder")
+        importlib.import_module("beaconswarm.recordings.recorder")
+        preload.append("beaconswarm.recordings.recorder")
     ctx.set_forkserver_preload([*preload, WARM])
     multiprocessing.forkserver.ensure_running()
     return ctx
@@ -88,7 +92,7 @@ def _child(target: str, death_signal: int, kwargs: dict[str, Any], launcher: int
     """Entry point of every child: die with the launcher, leave Ctrl-C to it, enter its host's
     network namespace (``netns``, :mod:`launcher.netns`) before any socket, run ``target``."""
     if netns is not None:
-        from launcher.netns import enter
+        from beaconswarm.launcher.netns import enter
 
         enter(netns)
     with contextlib.suppress(Exception):
@@ -203,3 +207,15 @@ class Supervisor:
         self.terminate(reversed(list(self.processes)), grace)
         for process in self.processes.values():
             process.join(1.0)
+
+
+def run_file(run: str, suffix: str) -> Path:
+    """A file of run ``run`` in the user's private directory (``beaconswarm-<uid>`` under
+    ``$XDG_RUNTIME_DIR`` or the temporary directory), removed when the run ends."""
+    base = os.environ.get("XDG_RUNTIME_DIR") or tempfile.gettempdir()
+    return Path(base) / f"beaconswarm-{os.getuid()}" / f"{run}{suffix}"
+
+
+def credentials_path(run: str) -> Path:
+    """Where ``swarm run`` writes the observer's Zenoh client config for run ``run`` (user-only)."""
+    return run_file(run, ".json5")

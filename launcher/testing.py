@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING, Any
 import pytest
 
 if TYPE_CHECKING:
-    from agents.scenario import Scenario
-    from recordings.view import RunView
+    from beaconswarm.agents.scenario import Scenario
+    from beaconswarm.recordings.view import RunView
 
 
 def resolve(scenario: Scenario | str | Path) -> Scenario:
@@ -36,8 +36,8 @@ def resolve(scenario: Scenario | str | Path) -> Scenario:
     ending in ``.toml``, is a scenario file (:func:`agents.scenario.load`); any other string is a
     shipped scenario's name (:func:`launcher.scenarios.example`, ``UsageError`` naming it and the
     shipped ones)."""
-    import agents.scenario as scn
-    from launcher import scenarios
+    import beaconswarm.agents.scenario as scn
+    from beaconswarm.launcher import scenarios
 
     if isinstance(scenario, scn.Scenario):
         return scenario
@@ -54,17 +54,17 @@ def run(scenario: Scenario | str | Path, out: Path | str, *, faults: Iterable[An
     scenario's) and ``faults`` injected (fault specs as :func:`agents.scenario.with_faults` takes
     them: ``"kill:b2@5.0"``, dicts, Fault structs), recording to ``out``, in this process
     (``inproc``) or one process per agent; the view of its recording, with ``.result`` set."""
-    import agents.scenario as scn
-    from recordings.view import RunView
+    import beaconswarm.agents.scenario as scn
+    from beaconswarm.recordings.view import RunView
 
     s = scn.with_overrides(resolve(scenario), seed=seed, duration=duration)
     faults = tuple(faults)
     if faults:  # only then: a run without faults needs nothing of the fault machinery
         s = scn.with_faults(s, faults)
     if inproc:
-        from launcher.inproc import execute_inproc as execute
+        from beaconswarm.launcher.inproc import execute_inproc as execute
     else:
-        from launcher.runner import execute
+        from beaconswarm.launcher.runner import execute
     return RunView.from_result(execute(s, Path(out)))
 
 

@@ -16,10 +16,10 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from agents import scenario as scn
-from agents.scenario.canonical import DENSITY_ATTACHMENT, SCENARIO_ATTACHMENT
-from launcher.errors import UsageError
-from recordings import digest, reader
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario.canonical import DENSITY_ATTACHMENT, SCENARIO_ATTACHMENT
+from beaconswarm.launcher.errors import UsageError
+from beaconswarm.recordings import digest, reader
 
 
 def recorded_scenario(path: Path, attached: dict[str, bytes], workdir: Path) -> scn.Scenario:
@@ -98,7 +98,7 @@ def _short(value: Any) -> str:
 def verify(path: Path, seed: int | None = None) -> dict[str, Any]:
     """Run the recording's scenario again (``seed``: another seed instead of the recorded one)
     and compare; JSON-ready: ``identical``, both digests, ``first_difference``, ``versions``."""
-    from launcher.inproc import execute_inproc
+    from beaconswarm.launcher.inproc import execute_inproc
 
     path = Path(path)
     recorded = [(r.sim_ns, r.key, r.data) for r in reader.records(path)]

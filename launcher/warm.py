@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import gc
 
-from agents import behaviours
-from bus import codec, messages
+from beaconswarm.agents import behaviours
+from beaconswarm.bus import codec, messages
 
 
 def warm() -> None:

@@ -1,5 +1,5 @@
 """The MCAP recorder and everything that reads recordings."""
 
-from bus import cpu as _cpu
+from beaconswarm.bus import cpu as _cpu
 
 _cpu.pin()  # before anything imports numpy (bus.cpu): the same kernels, so the same digest, on every CPU

@@ -14,9 +14,9 @@ from typing import Any, NamedTuple
 from mcap.opcode import Opcode
 from mcap.records import Channel, ChunkIndex, Message
 
-from recordings import reader
-from recordings.errors import Damaged
-from recordings.reader import Gap, Top
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.errors import Damaged
+from beaconswarm.recordings.reader import Gap, Top
 
 
 class Problem(NamedTuple):

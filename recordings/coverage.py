@@ -58,9 +58,9 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from agents.scenario.canonical import SCENARIO_ATTACHMENT
-from bus import keys, messages
-from recordings import reader
+from beaconswarm.agents.scenario.canonical import SCENARIO_ATTACHMENT
+from beaconswarm.bus import keys, messages
+from beaconswarm.recordings import reader
 
 #: The attachment that holds the run's scenario.
 SCENARIO = SCENARIO_ATTACHMENT
@@ -105,7 +105,7 @@ def load_scenario(data: bytes, source: str = SCENARIO):
     """``(scenario, error)`` of ``data`` (TOML): ``(None, None)`` without a ``[coverage]`` table (or
     for no TOML at all), ``(None, "why")`` for a ``[coverage]`` scenario that does not load here
     (:func:`agents.scenario.loads` refuses it: a plug-in or behaviour missing offline, ...)."""
-    from agents import scenario as scn
+    from beaconswarm.agents import scenario as scn
 
     try:
         raw = tomllib.loads(data.decode("utf-8"))
@@ -123,7 +123,7 @@ def _with_density_file(data: bytes, attachments: dict[str, bytes]) -> bytes:
     """The scenario TOML with its grid density file pointing at the recording's own copy
     (``density.npy``, written once per content to the temp folder), so the section needs no
     file outside the recording."""
-    from agents.scenario.canonical import DENSITY_ATTACHMENT
+    from beaconswarm.agents.scenario.canonical import DENSITY_ATTACHMENT
 
     density = attachments.get(DENSITY_ATTACHMENT)
     if density is None:
@@ -180,7 +180,7 @@ class Accumulator:
         self.error = error
         self.setup = None
         if scenario is not None and error is None:
-            from agents.scenario.coverage import setup
+            from beaconswarm.agents.scenario.coverage import setup
 
             try:
                 self.setup = setup(scenario)
@@ -364,7 +364,7 @@ class Accumulator:
 
     def _objective(self, robots: list[str]):
         """(``[[t_s, F], ...]`` at about TIMELINE_POINTS ticks, F at the last one)."""
-        from agents.coverage.objective import coverage_objective
+        from beaconswarm.agents.coverage.objective import coverage_objective
 
         st = self.setup
         truths = self._robot_truths(robots)
@@ -416,7 +416,7 @@ class Accumulator:
         points = a[segment] + frac * (b[segment] - a[segment])
         outside = ~st.space.contains(points)
         if np.any(outside):
-            from agents import polygon
+            from beaconswarm.agents import polygon
 
             flagged = np.flatnonzero(outside)
             edges = [st.space.boundary, *st.space.obstacles]
@@ -499,7 +499,7 @@ class Accumulator:
 
     def _energy(self) -> dict[str, float]:
         """Joules per agent: its transmissions (to the farthest receiver) and its received copies."""
-        from agents.coverage.communication import receive_energy, transmit_energy
+        from beaconswarm.agents.coverage.communication import receive_energy, transmit_energy
 
         params = self.setup.params.energy
         names = {i: a for a, i in self.ids.items()}
@@ -533,7 +533,7 @@ class Accumulator:
         """The last static claim, checked on the joined beacons' TRUE positions."""
         if self.claim is None:
             return None
-        from agents.coverage.sensing import joint_range_coverage
+        from beaconswarm.agents.coverage.sensing import joint_range_coverage
 
         st = self.setup
         data = self.claim[1]

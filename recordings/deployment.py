@@ -37,10 +37,10 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from agents.scenario.canonical import SCENARIO_ATTACHMENT
-from bus import keys, messages
-from agents.deployment.consensus import agreed_value
-from recordings import reader
+from beaconswarm.agents.scenario.canonical import SCENARIO_ATTACHMENT
+from beaconswarm.bus import keys, messages
+from beaconswarm.agents.deployment.consensus import agreed_value
+from beaconswarm.recordings import reader
 
 #: The attachment that holds the run's scenario.
 SCENARIO = SCENARIO_ATTACHMENT
@@ -86,7 +86,7 @@ def _task_ids(task: str) -> tuple[str, str, str]:
 def _mission(vertices) -> np.ndarray:
     """The mission polygon as the designers hand it to ``design_candidate``: validated
     (counter-clockwise, :func:`agents.polygon.validate_polygon`); as given if it does not validate."""
-    from agents import polygon
+    from beaconswarm.agents import polygon
 
     mission = np.asarray(vertices, dtype=float)
     try:
@@ -102,7 +102,7 @@ def load_scenario(data: bytes, source: str = SCENARIO):
     importable offline), the schema alone (``msgspec.convert``: behaviours unresolved, which
     nothing here needs). Raises ``ValueError`` when a ``[deployment]`` scenario fits neither.
     """
-    from agents import scenario as scn
+    from beaconswarm.agents import scenario as scn
 
     try:
         raw = tomllib.loads(data.decode("utf-8"))
@@ -246,9 +246,9 @@ class Accumulator:
         }
 
     def _quality(self, truth: dict[str, tuple[float, float]]) -> dict[str, Any]:
-        from agents import polygon
-        from agents.deployment.params import VARIANCE_CAP
-        from agents.deployment.quality import placement_quality, point_variance
+        from beaconswarm.agents import polygon
+        from beaconswarm.agents.deployment.params import VARIANCE_CAP
+        from beaconswarm.agents.deployment.quality import placement_quality, point_variance
 
         positions, covariances = [], []
         for beacon_id, position in truth.items():
@@ -289,7 +289,7 @@ class Accumulator:
 
     def _verify_designs(self, mismatches: list[str]):
         """Re-run every design; returns (count, mismatched, candidate by (agent, task, attempt))."""
-        from agents.deployment.design import design_candidate
+        from beaconswarm.agents.deployment.design import design_candidate
 
         d = self.deployment
         bad = 0

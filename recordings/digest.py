@@ -17,9 +17,9 @@ from typing import Any
 
 import msgspec
 
-from bus import keys
-from bus.codec import VOLATILE_FIELDS
-from recordings import reader
+from beaconswarm.bus import keys
+from beaconswarm.bus.codec import VOLATILE_FIELDS
+from beaconswarm.recordings import reader
 
 #: Keys of the ``run`` metadata record that describe the run's content (not the machine).
 STABLE_METADATA = ("scenario", "seed")

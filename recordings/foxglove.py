@@ -41,9 +41,9 @@ from typing import Any
 
 from mcap.writer import CompressionType, Writer
 
-from bus.messages import ChannelReport, Control, Done, Hello, Join, Leave, State, Tick, Truth, Truths
-from recordings import reader
-from recordings.writer import MESSAGE_ENCODING, SCHEMA_ENCODING
+from beaconswarm.bus.messages import ChannelReport, Control, Done, Hello, Join, Leave, State, Tick, Truth, Truths
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.writer import MESSAGE_ENCODING, SCHEMA_ENCODING
 
 #: Simulated time 0 in the export: 1 700 000 000 s after the Unix epoch (2023-11-14T22:13:20Z).
 EPOCH_NS = 1_700_000_000 * 10**9

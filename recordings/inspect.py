@@ -20,10 +20,10 @@ from typing import Any
 
 import msgspec
 
-from bus import channel, keys, messages
-from bus.codec import decoder
-from recordings import coverage, deployment, reader
-from recordings.digest import RESENT, digest_of
+from beaconswarm.bus import channel, keys, messages
+from beaconswarm.bus.codec import decoder
+from beaconswarm.recordings import coverage, deployment, reader
+from beaconswarm.recordings.digest import RESENT, digest_of
 
 NS_PER_S = 1e9
 

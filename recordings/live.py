@@ -20,10 +20,10 @@ from typing import Any
 
 import msgspec
 
-from bus.access import Link
-from recordings import foxglove as visuals
-from recordings import reader
-from recordings.recorder import Intake, sim_ns_of
+from beaconswarm.bus.access import Link
+from beaconswarm.recordings import foxglove as visuals
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.recorder import Intake, sim_ns_of
 
 #: The channels a viewer finds from the start (``/poses/<robot>`` and ``/truth/<robot>`` appear with their robot).
 FIXED_TOPICS = ((visuals.SCENE, "foxglove.SceneUpdate"), (visuals.TF, "foxglove.FrameTransform"),
@@ -48,8 +48,8 @@ class LiveView:
         import foxglove
         import zenoh
 
-        from bus import keys
-        from bus.session import config
+        from beaconswarm.bus import keys
+        from beaconswarm.bus.session import config
 
         self._foxglove = foxglove
         self._context = foxglove.Context()  # its own: two views in one process never mix channels

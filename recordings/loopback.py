@@ -13,13 +13,13 @@ import os
 import time
 from typing import Any
 
-from bus import keys, messages, session as bus_session
-from bus.codec import encode
+from beaconswarm.bus import keys, messages, session as bus_session
+from beaconswarm.bus.codec import encode
 
 
 def context() -> mp.context.BaseContext:
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["zenoh", "msgspec", "mcap.writer", "recordings.recorder"])
+    ctx.set_forkserver_preload(["zenoh", "msgspec", "mcap.writer", "beaconswarm.recordings.recorder"])
     return ctx
 
 

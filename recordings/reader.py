@@ -56,11 +56,11 @@ from mcap.records import (
 from mcap.stream_reader import CRCValidationError, get_chunk_data_stream
 from mcap.summary import Summary
 
-from bus import codec
-from bus.messages import Radio, decode_body
-from recordings.chunked import MAGIC
-from recordings.errors import CorruptRecording, Damaged, RecordingError
-from recordings.writer import kind_of, message_type
+from beaconswarm.bus import codec
+from beaconswarm.bus.messages import Radio, decode_body
+from beaconswarm.recordings.chunked import MAGIC
+from beaconswarm.recordings.errors import CorruptRecording, Damaged, RecordingError
+from beaconswarm.recordings.writer import kind_of, message_type
 
 #: Opcode and body length, in front of every record.
 _PREFIX = struct.Struct("<BQ")
@@ -593,8 +593,8 @@ def messages(path: Path) -> Iterator[Decoded]:
 def feed(path: Path, kinds: Iterable[str], take: Callable[[Any], None]) -> None:
     """Hand ``take`` every message of the given ``kinds`` (their :mod:`bus.messages` Structs,
     radio bodies raw) in file order; messages of other kinds and malformed ones are skipped."""
-    from bus import keys
-    from bus.codec import decoder
+    from beaconswarm.bus import keys
+    from beaconswarm.bus.codec import decoder
 
     structs = {kind: message_type(kind) for kind in kinds}
     for record in records(path):
@@ -614,7 +614,7 @@ def section(path: Path, make: Callable[[dict[str, bytes], str], Any], kinds: Ite
     """One inspect section of the recording at ``path`` on its own pass: the accumulator
     ``make(attachments, source)`` builds (``None``: the section does not apply) fed every message
     of ``kinds``, and its ``result()``."""
-    from agents.scenario.canonical import SCENARIO_ATTACHMENT
+    from beaconswarm.agents.scenario.canonical import SCENARIO_ATTACHMENT
 
     acc = make(attachments(path), f"{path}: {SCENARIO_ATTACHMENT}")
     if acc is None:

@@ -28,8 +28,8 @@ from typing import Any
 
 import msgspec
 
-from bus import codec, keys, messages
-from recordings.writer import RecordingWriter
+from beaconswarm.bus import codec, keys, messages
+from beaconswarm.recordings.writer import RecordingWriter
 
 STOP_TIMEOUT = 10.0
 #: Wall seconds a message may wait in the open chunk before the chunk is written anyway.
@@ -273,7 +273,7 @@ def record(*, connect: str, run: str, path: Path, metadata: dict[str, str], atta
     """
     import zenoh
 
-    from bus.session import config
+    from beaconswarm.bus.session import config
 
     writer = RecordingWriter(Path(path))
     writer.add_metadata("run", {"run": run, **metadata})

@@ -23,10 +23,10 @@ from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.summary import Summary
 
-from recordings import reader
-from recordings.errors import Damaged, RecordingError
-from recordings.reader import Gap, Top
-from recordings.writer import RecordingWriter
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.errors import Damaged, RecordingError
+from beaconswarm.recordings.reader import Gap, Top
+from beaconswarm.recordings.writer import RecordingWriter
 
 
 class _Copy:

@@ -30,10 +30,10 @@ from typing import Any, NamedTuple
 import msgspec
 import zenoh
 
-from bus import codec, keys
-from bus.messages import ReplayClock
-from recordings.errors import RecordingError
-from recordings.reader import Record, records
+from beaconswarm.bus import codec, keys
+from beaconswarm.bus.messages import ReplayClock
+from beaconswarm.recordings.errors import RecordingError
+from beaconswarm.recordings.reader import Record, records
 
 #: Wall seconds the player waits, in all, for its publishers to learn of matching subscribers
 #: before the first put (a client's put before that is dropped: see ``bus.session._await_matching``).
@@ -356,7 +356,7 @@ def bench(path: Path | str) -> dict[str, float]:
     from its first put to its end-of-replay flush (without declaring its publishers). ``sim_s``: the simulated
     span of the recording; ``*_rtf``: simulated seconds per wall second.
     """
-    from bus import session as bus_session
+    from beaconswarm.bus import session as bus_session
 
     recs = list(records(Path(path)))
     run = recorded_run(recs)

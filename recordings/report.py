@@ -19,9 +19,9 @@ from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
-from agents.scenario.canonical import SCENARIO_ATTACHMENT
-from bus import messages
-from recordings import inspect, reader
+from beaconswarm.agents.scenario.canonical import SCENARIO_ATTACHMENT
+from beaconswarm.bus import messages
+from beaconswarm.recordings import inspect, reader
 
 NS_PER_S = 1e9
 #: Control verbs the page lists as events.

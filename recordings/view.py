@@ -21,11 +21,11 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from agents import scenario as scn
-from agents.scenario.canonical import SCENARIO_ATTACHMENT
-from bus import keys, messages
-from recordings import digest as digest_module
-from recordings import inspect, reader
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario.canonical import SCENARIO_ATTACHMENT
+from beaconswarm.bus import keys, messages
+from beaconswarm.recordings import digest as digest_module
+from beaconswarm.recordings import inspect, reader
 
 NS_PER_S = 1e9
 #: The outcome of a delivered transmission in a :class:`Decision` (a drop's is its reason).

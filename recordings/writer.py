@@ -16,9 +16,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-from bus import keys, messages
-from bus.codec import json_schema
-from recordings.chunked import ChunkedWriter
+from beaconswarm.bus import keys, messages
+from beaconswarm.bus.codec import json_schema
+from beaconswarm.recordings.chunked import ChunkedWriter
 
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"

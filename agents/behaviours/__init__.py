@@ -27,7 +27,7 @@ from typing import Any
 
 import msgspec
 
-from bus.messages import register_body
+from beaconswarm.bus.messages import register_body
 
 #: Agent kinds: a beacon is a landmark the bearing sensors see; a robot is not.
 AGENT_KINDS = ("beacon", "robot")
@@ -86,7 +86,7 @@ def register(spec: BehaviourSpec) -> BehaviourSpec:
     unknown sensor, body model or agent kind.
     """
     # The world's plug-in models (registered by their modules, which may import this one).
-    from agents.world import bodies, sensors
+    from beaconswarm.agents.world import bodies, sensors
 
     config = spec.params.__struct_config__
     if config.tag_field != "kind" or config.tag != spec.name:

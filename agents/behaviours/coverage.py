@@ -35,19 +35,19 @@ from typing import Annotated, Any, Literal
 import msgspec
 import numpy as np
 
-from agents import behaviours
-from agents import scenario as scn
-from agents.behaviours.path_follower import RobotBehaviour
-from agents.coverage import mixed
-from agents.coverage.exchange import MapExchange
-from agents.coverage.maps import CoverageMap, merge_entries
-from agents.coverage.messages import BODIES, CoveragePosition, MapAck, MapDelta
-from agents.coverage.robot import PositionMessage, Reading, Received, initial_state, step
-from agents.coverage.sensing import joint_range_coverage
-from agents.scenario import coverage as cov
-from agents.world.sensors import density_of_reading
-from bus import lockstep
-from bus.messages import PositionReply, PositionRequest, Radio, Sense
+from beaconswarm.agents import behaviours
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.behaviours.path_follower import RobotBehaviour
+from beaconswarm.agents.coverage import mixed
+from beaconswarm.agents.coverage.exchange import MapExchange
+from beaconswarm.agents.coverage.maps import CoverageMap, merge_entries
+from beaconswarm.agents.coverage.messages import BODIES, CoveragePosition, MapAck, MapDelta
+from beaconswarm.agents.coverage.robot import PositionMessage, Reading, Received, initial_state, step
+from beaconswarm.agents.coverage.sensing import joint_range_coverage
+from beaconswarm.agents.scenario import coverage as cov
+from beaconswarm.agents.world.sensors import density_of_reading
+from beaconswarm.bus import lockstep
+from beaconswarm.bus.messages import PositionReply, PositionRequest, Radio, Sense
 
 #: Ticks a robot may try to move without moving before it reports ``stalled``.
 STALL_TICKS = 10

@@ -24,13 +24,14 @@ from typing import Annotated, Any
 import msgspec
 import numpy as np
 
-from agents import behaviours
-from agents import scenario as scn
-from agents.behaviours.path_follower import RobotBehaviour
-from agents.deployment import auction
-from agents.deployment.messages import Announce
-from bus import lockstep
-from bus.messages import PositionReply, PositionRequest, Radio, Sense
+from beaconswarm.agents.scenario.ids import spawned_id
+from beaconswarm.agents import behaviours
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.behaviours.path_follower import RobotBehaviour
+from beaconswarm.agents.deployment import auction
+from beaconswarm.agents.deployment.messages import Announce
+from beaconswarm.bus import lockstep
+from beaconswarm.bus.messages import PositionReply, PositionRequest, Radio, Sense
 
 Positive = scn.Positive
 
@@ -68,7 +69,7 @@ class DeployerBehaviour(RobotBehaviour):
         super().__init__(robot, s)
         self.deploy: Deployer = robot.behaviour if isinstance(robot.behaviour, Deployer) else Deployer()
         self.bidder = auction.Bidder(capacity_of(robot.id, s), robot.id, retry=self.deploy.retry)
-        self.spawned = 0  # this agent's spawns so far: the next one is "<me>.<spawned + 1>"
+        self.spawned = 0  # this agent's spawns so far: the next one is spawned_id(me, spawned + 1)
 
     def _learn(self, received: list[Radio]) -> None:
         for message in received:
@@ -105,7 +106,7 @@ class DeployerBehaviour(RobotBehaviour):
             if target.confirmed and distance <= self.deploy.tolerance:
                 # Stop and drop: the world puts the beacon at our TRUE position (it joins next tick).
                 self.spawned += 1
-                beacon = f"{self.robot.id}.{self.spawned}"
+                beacon = spawned_id(self.robot.id, self.spawned)
                 spawn.append(lockstep.SpawnRequest(kind="beacon", spec=dict(target.spec), here=True))
                 transmit += self.bidder.dropped(tick, beacon)
                 events.append(("dropped_beacon", {

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents import behaviours
-from agents import polygon as poly_
-from agents import scenario as scn
-from agents.deployment import auction
-from agents.deployment import messages as dm
-from agents.deployment.node import Designer, Settings
-from bus import lockstep
-from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
+from beaconswarm.agents import behaviours
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.deployment import auction
+from beaconswarm.agents.deployment import messages as dm
+from beaconswarm.agents.deployment.node import Designer, Settings
+from beaconswarm.bus import lockstep
+from beaconswarm.bus.messages import PositionReply, PositionRequest, Radio, Sense, State
 
 
 class DesignerParams(behaviours.NoParams, tag_field="kind", tag="designer"):

@@ -18,12 +18,12 @@ import msgspec
 
 import numpy as np
 
-from agents import behaviours, paths
-from agents import localization as loc
-from agents import scenario as scn
-from agents.localization.integrity import checked_fix
-from bus import lockstep
-from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
+from beaconswarm.agents import behaviours, paths
+from beaconswarm.agents import localization as loc
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.localization.integrity import checked_fix
+from beaconswarm.bus import lockstep
+from beaconswarm.bus.messages import PositionReply, PositionRequest, Radio, Sense, State
 
 
 class PathFollower(behaviours.NoParams, tag_field="kind", tag="path_follower"):

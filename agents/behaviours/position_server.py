@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import math
 
-from agents import behaviours
-from agents import scenario as scn
-from bus import lockstep
-from bus.messages import PositionReply, PositionRequest, Radio, Sense, State
+from beaconswarm.agents import behaviours
+from beaconswarm.agents import scenario as scn
+from beaconswarm.bus import lockstep
+from beaconswarm.bus.messages import PositionReply, PositionRequest, Radio, Sense, State
 
 
 class PositionServer(behaviours.NoParams, tag_field="kind", tag="position_server"):

@@ -23,11 +23,11 @@ from typing import Annotated
 import msgspec
 import numpy as np
 
-from agents import behaviours, paths
-from agents import scenario as scn
-from agents.behaviours.path_follower import INITIAL_VARIANCE, RobotBehaviour
-from agents.localization import quadrotor
-from bus.messages import PositionRequest
+from beaconswarm.agents import behaviours, paths
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.behaviours.path_follower import INITIAL_VARIANCE, RobotBehaviour
+from beaconswarm.agents.localization import quadrotor
+from beaconswarm.bus.messages import PositionRequest
 
 
 class QuadrotorFollower(behaviours.NoParams, tag_field="kind", tag="quadrotor_follower"):

@@ -6,7 +6,7 @@ model R-hat and map merging, mixed coverage (§5.5), the iterative update (Fig. 
 communication cost (Appendix A). ``robot.step`` is the per-robot entry point for the radio wiring.
 """
 
-from agents.coverage.communication import (
+from beaconswarm.agents.coverage.communication import (
     combined_gradient,
     combined_objective,
     communication_cost,
@@ -17,8 +17,8 @@ from agents.coverage.communication import (
     relay_energy,
     transmit_energy,
 )
-from agents.coverage.density import drifting_density, gaussian_mixture, peak_value, thesis_density
-from agents.coverage.exploration import (
+from beaconswarm.agents.coverage.density import drifting_density, gaussian_mixture, peak_value, thesis_density
+from beaconswarm.agents.coverage.exploration import (
     centroid_distances,
     choose_target,
     interest,
@@ -26,10 +26,10 @@ from agents.coverage.exploration import (
     visit_bound_with_travel,
     visit_radii,
 )
-from agents.coverage.iterative import greedy_placement, iterative_update
-from agents.coverage.maps import CoverageMap, empty_map, merge, record_samples, record_visit, visited_mask
-from agents.coverage.mixed import informative_region, peak_sites, place_static_sensors, region_coverage, residual_density
-from agents.coverage.objective import (
+from beaconswarm.agents.coverage.iterative import greedy_placement, iterative_update
+from beaconswarm.agents.coverage.maps import CoverageMap, empty_map, merge, record_samples, record_visit, visited_mask
+from beaconswarm.agents.coverage.mixed import informative_region, peak_sites, place_static_sensors, region_coverage, residual_density
+from beaconswarm.agents.coverage.objective import (
     coverage_objective,
     dense_gradient,
     gradient_step,
@@ -38,8 +38,8 @@ from agents.coverage.objective import (
     local_gradient,
     neighbour_lists,
 )
-from agents.coverage.params import DEFAULT, CoverageParams, RangeSensorParams, SensingParams
-from agents.coverage.robot import (
+from beaconswarm.agents.coverage.params import DEFAULT, CoverageParams, RangeSensorParams, SensingParams
+from beaconswarm.agents.coverage.robot import (
     Command,
     CoverageContext,
     CoverageState,
@@ -51,11 +51,11 @@ from agents.coverage.robot import (
     sense,
     step,
 )
-from agents.coverage.routes import Routes, route_distances, route_fields, route_step
-from agents.coverage.sensing import detection_probability, joint_detection, joint_range_coverage, range_coverage, sensor_mass
-from agents.coverage.simulate import simulate
-from agents.coverage.space import Grid, MissionSpace, grid
-from agents.coverage.voronoi import Tessellation, hexagonal_bound, lloyd, lloyd_step, quantization_cost, tessellate
+from beaconswarm.agents.coverage.routes import Routes, route_distances, route_fields, route_step
+from beaconswarm.agents.coverage.sensing import detection_probability, joint_detection, joint_range_coverage, range_coverage, sensor_mass
+from beaconswarm.agents.coverage.simulate import simulate
+from beaconswarm.agents.coverage.space import Grid, MissionSpace, grid
+from beaconswarm.agents.coverage.voronoi import Tessellation, hexagonal_bound, lloyd, lloyd_step, quantization_cost, tessellate
 
 __all__ = [
     "combined_gradient", "direct_cost_gradient", "Routes", "route_distances", "route_fields", "route_step", "centroid_distances", "visit_bound_with_travel", "visit_radii",

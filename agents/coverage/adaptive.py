@@ -56,14 +56,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.coverage.density import Density
-from agents.coverage.exploration import centroid_distances, choose_target, visit_radii
-from agents.coverage.maps import empty_map, record_samples
-from agents.coverage.objective import local_terms
-from agents.coverage.robot import CoverageContext, gradient_move, move_towards, sense
-from agents.coverage.simulate import apply_move, first_all_visited, path_length, simulate
-from agents.coverage.space import Grid
-from agents.coverage.voronoi import Tessellation, lloyd, quantization_cost
+from beaconswarm.agents.coverage.density import Density
+from beaconswarm.agents.coverage.exploration import centroid_distances, choose_target, visit_radii
+from beaconswarm.agents.coverage.maps import empty_map, record_samples
+from beaconswarm.agents.coverage.objective import local_terms
+from beaconswarm.agents.coverage.robot import CoverageContext, gradient_move, move_towards, sense
+from beaconswarm.agents.coverage.simulate import apply_move, first_all_visited, path_length, simulate
+from beaconswarm.agents.coverage.space import Grid
+from beaconswarm.agents.coverage.voronoi import Tessellation, lloyd, quantization_cost
 
 VISIT_KINDS = ("rate", "peak")
 

@@ -6,9 +6,9 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from agents.coverage.params import RadioEnergyParams, SensingParams
-from agents.coverage.sensing import detection_at_distance
-from agents.coverage.space import Grid
+from beaconswarm.agents.coverage.params import RadioEnergyParams, SensingParams
+from beaconswarm.agents.coverage.sensing import detection_at_distance
+from beaconswarm.agents.coverage.space import Grid
 
 
 def transmit_energy(distance: np.ndarray, params: RadioEnergyParams) -> np.ndarray:
@@ -95,7 +95,7 @@ def combined_gradient(
     r_i = k int R p_i dx is F's formula for robot i alone, so its gradient is ``local_gradient``
     without neighbours; d(r_i c_i) = c_i dr_i + r_i dc_i. -> (2,).
     """
-    from agents.coverage.objective import local_coverage, local_gradient
+    from beaconswarm.agents.coverage.objective import local_coverage, local_gradient
 
     none = np.zeros((0, 2))
     rate = bits_per_detection * local_coverage(position, none, density, space, sensing)

@@ -6,7 +6,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from agents.coverage.params import THESIS_PEAKS
+from beaconswarm.agents.coverage.params import THESIS_PEAKS
 
 Density = Callable[[np.ndarray], np.ndarray]
 """(M, 2) points -> (M,) R(x) >= 0."""

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 import msgspec
 import numpy as np
 
-from agents.coverage.maps import CoverageMap, Entries, empty_map
-from agents.coverage.messages import MapAck, MapDelta
+from beaconswarm.agents.coverage.maps import CoverageMap, Entries, empty_map
+from beaconswarm.agents.coverage.messages import MapAck, MapDelta
 
 #: Ticks without progress of a peer's acknowledgement before the sender resends from it.
 RETRY_TICKS = 5

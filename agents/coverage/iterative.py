@@ -12,12 +12,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from agents.coverage.maps import merge
-from agents.coverage.objective import coverage_objective
-from agents.coverage.robot import CoverageContext
-from agents.coverage.simulate import simulate
-from agents.coverage.params import SensingParams
-from agents.coverage.space import Grid
+from beaconswarm.agents.coverage.maps import merge
+from beaconswarm.agents.coverage.objective import coverage_objective
+from beaconswarm.agents.coverage.robot import CoverageContext
+from beaconswarm.agents.coverage.simulate import simulate
+from beaconswarm.agents.coverage.params import SensingParams
+from beaconswarm.agents.coverage.space import Grid
 
 
 def greedy_placement(model_values: np.ndarray, grid: Grid, count: int, sensing: SensingParams, stride: int = 4) -> np.ndarray:

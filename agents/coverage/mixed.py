@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import maximum_filter
 
-from agents.coverage.params import RangeSensorParams
-from agents.coverage.sensing import joint_range_coverage
-from agents.coverage.space import Grid
+from beaconswarm.agents.coverage.params import RangeSensorParams
+from beaconswarm.agents.coverage.sensing import joint_range_coverage
+from beaconswarm.agents.coverage.space import Grid
 
 
 def _model(model_values: np.ndarray, grid: Grid) -> np.ndarray:

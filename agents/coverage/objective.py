@@ -20,10 +20,10 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
-from agents.coverage.density import Density
-from agents.coverage.params import SensingParams
-from agents.coverage.sensing import detection_at_distance
-from agents.coverage.space import Grid, MissionSpace
+from beaconswarm.agents.coverage.density import Density
+from beaconswarm.agents.coverage.params import SensingParams
+from beaconswarm.agents.coverage.sensing import detection_at_distance
+from beaconswarm.agents.coverage.space import Grid, MissionSpace
 
 
 class DiskQuadrature(NamedTuple):

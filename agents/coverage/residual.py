@@ -50,13 +50,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.coverage.density import Density
-from agents.coverage.iterative import greedy_placement
-from agents.coverage.objective import coverage_objective, disk_quadrature, gradient_step
-from agents.coverage.params import MotionParams, RangeSensorParams, SensingParams
-from agents.coverage.robot import gradient_move
-from agents.coverage.sensing import joint_range_coverage
-from agents.coverage.space import Grid, MissionSpace
+from beaconswarm.agents.coverage.density import Density
+from beaconswarm.agents.coverage.iterative import greedy_placement
+from beaconswarm.agents.coverage.objective import coverage_objective, disk_quadrature, gradient_step
+from beaconswarm.agents.coverage.params import MotionParams, RangeSensorParams, SensingParams
+from beaconswarm.agents.coverage.robot import gradient_move
+from beaconswarm.agents.coverage.sensing import joint_range_coverage
+from beaconswarm.agents.coverage.space import Grid, MissionSpace
 
 #: Gain factor applied when a robot's gradient reverses (turns by more than 90 degrees).
 SHRINK = 0.5

@@ -13,14 +13,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.coverage.density import Density
-from agents.coverage.exploration import STRATEGIES, centroid_distances, choose_target, interest, visit_radii
-from agents.coverage.maps import CoverageMap, empty_map, merge, record_samples, record_visit, visited_mask
-from agents.coverage.objective import local_gradient, local_terms
-from agents.coverage.params import CoverageParams, MotionParams
-from agents.coverage.routes import Routes, clear_step, route_distances, route_step
-from agents.coverage.space import Grid, MissionSpace
-from agents.coverage.voronoi import Tessellation
+from beaconswarm.agents.coverage.density import Density
+from beaconswarm.agents.coverage.exploration import STRATEGIES, centroid_distances, choose_target, interest, visit_radii
+from beaconswarm.agents.coverage.maps import CoverageMap, empty_map, merge, record_samples, record_visit, visited_mask
+from beaconswarm.agents.coverage.objective import local_gradient, local_terms
+from beaconswarm.agents.coverage.params import CoverageParams, MotionParams
+from beaconswarm.agents.coverage.routes import Routes, clear_step, route_distances, route_step
+from beaconswarm.agents.coverage.space import Grid, MissionSpace
+from beaconswarm.agents.coverage.voronoi import Tessellation
 
 
 class Reading(NamedTuple):

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from agents.coverage.space import Grid, MissionSpace
+from beaconswarm.agents.coverage.space import Grid, MissionSpace
 
 
 class Routes(NamedTuple):

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.coverage.params import RangeSensorParams, SensingParams
+from beaconswarm.agents.coverage.params import RangeSensorParams, SensingParams
 
 
 def _points(points: np.ndarray, name: str = "points") -> np.ndarray:

@@ -11,8 +11,8 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from agents.coverage.density import Density
-from agents.coverage.robot import (
+from beaconswarm.agents.coverage.density import Density
+from beaconswarm.agents.coverage.robot import (
     CoverageContext,
     CoverageState,
     MapMessage,

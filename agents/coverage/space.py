@@ -12,7 +12,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from agents import polygon as poly_
+from beaconswarm.agents import polygon as poly_
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from agents.coverage.communication import (
+from beaconswarm.agents.coverage.communication import (
     combined_objective,
     communication_cost,
     delivery_costs,
@@ -50,11 +50,11 @@ from agents.coverage.communication import (
     receive_energy,
     transmit_energy,
 )
-from agents.coverage.density import Density, thesis_density
-from agents.coverage.objective import coverage_objective, gradient_step, local_terms
-from agents.coverage.params import DEFAULT, CoverageParams, RadioEnergyParams, SensingParams
-from agents.coverage.robot import gradient_move
-from agents.coverage.space import Grid, MissionSpace, grid as make_grid
+from beaconswarm.agents.coverage.density import Density, thesis_density
+from beaconswarm.agents.coverage.objective import coverage_objective, gradient_step, local_terms
+from beaconswarm.agents.coverage.params import DEFAULT, CoverageParams, RadioEnergyParams, SensingParams
+from beaconswarm.agents.coverage.robot import gradient_move
+from beaconswarm.agents.coverage.space import Grid, MissionSpace, grid as make_grid
 
 UNREACHABLE = -1
 

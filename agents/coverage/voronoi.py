@@ -11,7 +11,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
-from agents.coverage.space import Grid
+from beaconswarm.agents.coverage.space import Grid
 
 
 class Tessellation(NamedTuple):

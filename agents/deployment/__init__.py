@@ -15,8 +15,8 @@
 Omega itself (validation, membership, sampling) is `agents.polygon`.
 """
 
-from agents.deployment.consensus import Agreement, NaiveState, Offer, naive_step, simulate, start, step
-from agents.deployment.design import (
+from beaconswarm.agents.deployment.consensus import Agreement, NaiveState, Offer, naive_step, simulate, start, step
+from beaconswarm.agents.deployment.design import (
     ALGORITHMS,
     Design,
     acceptable,
@@ -26,11 +26,11 @@ from agents.deployment.design import (
     objective,
     singular_distance,
 )
-from agents.deployment.grid import arrangement_points, lattice, lattice_density, triangle_grid
-from agents.deployment.growth import STRATEGIES, Config, Growth, Step, grow, measure
-from agents.deployment.network import Network, self_localize
-from agents.deployment.node import Designer, Settings, task_key
-from agents.deployment.quality import (
+from beaconswarm.agents.deployment.grid import arrangement_points, lattice, lattice_density, triangle_grid
+from beaconswarm.agents.deployment.growth import STRATEGIES, Config, Growth, Step, grow, measure
+from beaconswarm.agents.deployment.network import Network, self_localize
+from beaconswarm.agents.deployment.node import Designer, Settings, task_key
+from beaconswarm.agents.deployment.quality import (
     RULES,
     Quality,
     add_beacon_variance,
@@ -40,7 +40,7 @@ from agents.deployment.quality import (
     triplet_covariance,
     visible_counts,
 )
-from agents.deployment.refine import (
+from beaconswarm.agents.deployment.refine import (
     Refined,
     Refinement,
     corridor,

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents import polygon as poly_
-from agents.deployment.params import SEARCH_COARSE, SEARCH_FINE, SEARCH_KEEP, SEARCH_LEVELS
-from agents.deployment.quality import as_covariances, mean_variance, triplet_covariance
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.deployment.params import SEARCH_COARSE, SEARCH_FINE, SEARCH_KEEP, SEARCH_LEVELS
+from beaconswarm.agents.deployment.quality import as_covariances, mean_variance, triplet_covariance
 
 ALGORITHMS = (4, 5)
 

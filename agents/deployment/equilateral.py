@@ -68,15 +68,16 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from agents import polygon as poly_
-from agents.deployment import consensus as cons
-from agents.deployment import params as P
-from agents.deployment.grid import arrangement_points
-from agents.deployment.quality import RANGE_TOL, visible_counts
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.deployment import consensus as cons
+from beaconswarm.agents.deployment import params as P
+from beaconswarm.agents.deployment.grid import arrangement_points
+from beaconswarm.agents.deployment.quality import RANGE_TOL, visible_counts
 
-if TYPE_CHECKING:  # growth imports this module in its registry line: no import cycle at run time
-    from agents.deployment.growth import Config, Step
-    from agents.deployment.network import Network
+from beaconswarm.agents.deployment.steps import Config, Step
+
+if TYPE_CHECKING:
+    from beaconswarm.agents.deployment.network import Network
 
 NAME = "equilateral"
 """The strategy's name in `growth.STRATEGIES`."""
@@ -229,8 +230,6 @@ def chooser(
     `variance` and `points` (grow's sample raster) are not used: border beacons judge coverage
     exactly (`reaches_deficit`).
     """
-    from agents.deployment.growth import Step  # at call time: growth imports this module
-
     if border not in BORDERS:
         raise ValueError(f"border: expected one of {BORDERS}, got {border!r}")
     poly = poly_.validate_polygon(polygon)

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from agents import polygon as poly_
-from agents.deployment.quality import RANGE_TOL
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.deployment.quality import RANGE_TOL
 
 
 def lattice_density(d_max: float) -> float:

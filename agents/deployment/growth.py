@@ -29,51 +29,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents import polygon as poly_
-from agents.deployment import consensus as cons
-from agents.deployment import params as P
-from agents.deployment.design import design_candidate
-from agents.deployment.grid import triangle_grid
-from agents.deployment.network import Network
-from agents.deployment.quality import add_beacon_variance, placement_quality, point_variance
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.deployment import consensus as cons
+from beaconswarm.agents.deployment import params as P
+from beaconswarm.agents.deployment.design import design_candidate
+from beaconswarm.agents.deployment.grid import triangle_grid
+from beaconswarm.agents.deployment.network import Network
+from beaconswarm.agents.deployment.quality import add_beacon_variance, placement_quality, point_variance
+from beaconswarm.agents.deployment.steps import Config, Step
 
 STRATEGIES = ("triangle_grid", "random", "max", "grid", "algorithm4", "algorithm5", "equilateral")
-
-
-@dataclass
-class Config:
-    """Parameters of one growth run (defaults from `params`)."""
-
-    polygon: tuple = poly_.UNIT_SQUARE
-    anchors: tuple = P.ANCHORS
-    d_max: float = P.D_MAX
-    beacon_var: float = P.BEACON_VAR
-    bearing_var: float = P.BEARING_VAR
-    self_range: float = P.SELF_RANGE
-    separation: float = P.SEPARATION
-    per_side: int = P.GRID_POINTS
-    budget: int = P.BUDGET
-    threshold: float = P.GOOD_VARIANCE
-    cap: float = P.VARIANCE_CAP
-    loss: float = P.GROWTH_LOSS
-
-    def validated(self):
-        if self.d_max <= 0:
-            raise ValueError(f"d_max: must be > 0, got {self.d_max}")
-        if self.budget < 3:
-            raise ValueError(f"budget: must be >= 3, got {self.budget}")
-        return poly_.validate_polygon(self.polygon)
-
-
-@dataclass
-class Step:
-    """One added beacon: where, the candidates behind it, and the map after it."""
-
-    position: np.ndarray
-    candidates: np.ndarray  # (k, 2): the designers' own candidates (algorithms 4/5) or the point
-    designers: tuple = ()
-    triplet: tuple = ()  # designing triplet (algorithms 4/5)
-    consensus_ticks: int = 0
 
 
 @dataclass
@@ -297,7 +262,7 @@ def _next_design(net, variance, points, tasks, triangles, state, cfg, polygon, r
 
 
 def _equilateral(cfg: Config, polygon, rng):
-    from agents.deployment.equilateral import chooser  # it builds on this module's types
+    from beaconswarm.agents.deployment.equilateral import chooser  # it builds on this module's types
 
     return chooser(cfg, polygon, rng)
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents.deployment.quality import as_covariances, mean_variance, point_variance, triplet_covariance
-from agents.localization import bearings_to, total, total_covariance
+from beaconswarm.agents.deployment.quality import as_covariances, mean_variance, point_variance, triplet_covariance
+from beaconswarm.agents.localization import bearings_to, total, total_covariance
 
 
 @dataclass

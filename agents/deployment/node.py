@@ -77,15 +77,16 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from agents import polygon as poly_
-from agents.deployment import consensus as cons
-from agents.deployment import refine as rf
-from agents.deployment.auction import Auctioneer
-from agents.deployment import params as P
-from agents.deployment.design import design_candidate
-from agents.deployment.messages import Announce, Claim, ClaimInfo, Offer, Refuse, Release, Vote
-from agents.deployment.quality import point_variance
-from agents.localization import total, total_covariance
+from beaconswarm.agents.scenario.ids import spawned_id
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.deployment import consensus as cons
+from beaconswarm.agents.deployment import refine as rf
+from beaconswarm.agents.deployment.auction import Auctioneer
+from beaconswarm.agents.deployment import params as P
+from beaconswarm.agents.deployment.design import design_candidate
+from beaconswarm.agents.deployment.messages import Announce, Claim, ClaimInfo, Offer, Refuse, Release, Vote
+from beaconswarm.agents.deployment.quality import point_variance
+from beaconswarm.agents.localization import total, total_covariance
 
 
 def task_key(p: str, q: str, third: str) -> str:
@@ -767,7 +768,7 @@ class Designer:
         behaviour = {"kind": "designer", "origin": [a, b, c], "claim": info.key, "designed": list(info.position)}
         if self.s.placement == "direct":
             self.spawned += 1
-            beacon = f"{self.me}.{self.spawned}"
+            beacon = spawned_id(self.me, self.spawned)
             out.spawn.append({"position": list(info.position), "behaviour": behaviour})
             self._placed(task, beacon, "", tick, out)
         else:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from agents.localization import params as thesis
+from beaconswarm.agents.localization import params as thesis
 
 D_MAX = 0.25
 """Maximum beacon-to-robot sensing distance d_MAX (Sec. 4.3.2); triangle-grid side (Fig. 50)."""

@@ -25,10 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents import polygon as poly_
-from agents.deployment import params as P
-from agents.deployment.grid import lattice
-from agents.deployment.quality import placement_quality, point_variance
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.deployment import params as P
+from beaconswarm.agents.deployment.grid import lattice
+from beaconswarm.agents.deployment.quality import placement_quality, point_variance
 
 PATTERNS = ("triangle", "square", "hexagonal")
 

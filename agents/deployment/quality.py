@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.localization import bearings_to, total_covariance
+from beaconswarm.agents.localization import bearings_to, total_covariance
 
 RULES = ("best", "closest")
 RANGE_TOL = 1e-9

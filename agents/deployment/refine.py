@@ -103,11 +103,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents import polygon as poly_
-from agents.deployment import params as P
-from agents.deployment.growth import Config, grow
-from agents.deployment.network import Network, self_localize
-from agents.deployment.quality import point_variance
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.deployment import params as P
+from beaconswarm.agents.deployment.growth import Config, grow
+from beaconswarm.agents.deployment.network import Network, self_localize
+from beaconswarm.agents.deployment.quality import point_variance
 
 RANK_TOL = 1e-3
 """Smallest / largest eigenvalue below which bearings count as parallel: for two directions

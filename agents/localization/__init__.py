@@ -3,7 +3,7 @@
 Pure numpy; no I/O. Every function is vectorized over leading shapes where it makes sense.
 """
 
-from agents.localization.covariance import (
+from beaconswarm.agents.localization.covariance import (
     VarianceMap,
     predicted_bearings,
     total_covariance,
@@ -11,17 +11,17 @@ from agents.localization.covariance import (
     total_jacobian,
     variance_map,
 )
-from agents.localization.ekf import GATE_99, IntermittentEKF, covariance_trigger, error_trigger
-from agents.localization.fusion import METHODS, Estimate, localize, triplets
-from agents.localization.geometry import bearings_to, wrap_angle
-from agents.localization.motion import (
+from beaconswarm.agents.localization.ekf import GATE_99, IntermittentEKF, covariance_trigger, error_trigger
+from beaconswarm.agents.localization.fusion import METHODS, Estimate, localize, triplets
+from beaconswarm.agents.localization.geometry import bearings_to, wrap_angle
+from beaconswarm.agents.localization.motion import (
     dead_reckoning,
     unicycle,
     unicycle_jacobian,
     unicycle_to_wheel_speeds,
     wheel_speeds_to_unicycle,
 )
-from agents.localization.total import Triangulation, total
+from beaconswarm.agents.localization.total import Triangulation, total
 
 __all__ = [
     "GATE_99",

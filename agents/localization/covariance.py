@@ -24,9 +24,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.localization.checks import as_array, broadcast_leading, nonnegative
-from agents.localization.geometry import bearings_to, wrap_angle
-from agents.localization.total import total, total_rows
+from beaconswarm.agents.localization.checks import as_array, broadcast_leading, nonnegative
+from beaconswarm.agents.localization.geometry import bearings_to, wrap_angle
+from beaconswarm.agents.localization.total import total, total_rows
 
 _BLOCK = 8192
 

@@ -28,9 +28,9 @@ import math
 
 import numpy as np
 
-from agents.localization.checks import as_array
-from agents.localization.geometry import wrap
-from agents.localization.motion import _unicycle_step
+from beaconswarm.agents.localization.checks import as_array
+from beaconswarm.agents.localization.geometry import wrap
+from beaconswarm.agents.localization.motion import _unicycle_step
 
 #: Gate: reject observations beyond the 99 % chi-square quantile of a 3-D innovation
 #: (scipy.stats.chi2.ppf(0.99, 3); a constant so agent processes need not import scipy.stats).

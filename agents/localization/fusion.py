@@ -29,10 +29,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.localization.checks import as_array
-from agents.localization.covariance import unscented_rows
-from agents.localization.ekf import GATE_99
-from agents.localization.geometry import wrap_angle
+from beaconswarm.agents.localization.checks import as_array
+from beaconswarm.agents.localization.covariance import unscented_rows
+from beaconswarm.agents.localization.ekf import GATE_99
+from beaconswarm.agents.localization.geometry import wrap_angle
 
 METHODS = ("best", "fused", "lsq")
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from agents.localization.checks import as_array
+from beaconswarm.agents.localization.checks import as_array
 
 _TWO_PI = 2.0 * np.pi
 

@@ -33,8 +33,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy import stats
 
-from agents.localization.fusion import Estimate, localize
-from agents.localization.geometry import bearings_to, wrap, wrap_angle
+from beaconswarm.agents.localization.fusion import Estimate, localize
+from beaconswarm.agents.localization.geometry import bearings_to, wrap, wrap_angle
 
 #: False-alarm probability of the consistency test on a fault-free fix.
 ALPHA = 1e-3

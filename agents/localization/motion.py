@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from agents.localization.checks import as_array
-from agents.localization.geometry import wrap, wrap_angle
+from beaconswarm.agents.localization.checks import as_array
+from beaconswarm.agents.localization.geometry import wrap, wrap_angle
 
 
 def wheel_speeds_to_unicycle(w_right, w_left, wheel_radius: float, axle: float) -> tuple[np.ndarray, np.ndarray]:

@@ -42,8 +42,8 @@ from typing import NamedTuple, Union
 
 import numpy as np
 
-from agents import polygon as poly_
-from agents.localization.checks import as_array
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.localization.checks import as_array
 
 _BLOCK = 1 << 17
 """Segment-edge pairs per vectorized block: bounds the temporaries (~20 arrays of this size)."""
@@ -288,7 +288,7 @@ def occluded_point_variance(
     bit for bit. ``counts`` are the beacons within d_max (and not on the point: the
     "usable" of `point_variance`) that are visible; fewer than 3 means variance inf.
     """
-    from agents.deployment.quality import RANGE_TOL, RULES, as_covariances, point_variance
+    from beaconswarm.agents.deployment.quality import RANGE_TOL, RULES, as_covariances, point_variance
 
     if rule not in RULES:
         raise ValueError(f"rule: expected one of {RULES}, got {rule!r}")

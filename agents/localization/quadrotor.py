@@ -62,12 +62,12 @@ from typing import NamedTuple
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from agents.localization import params
-from agents.localization.checks import as_array
-from agents.localization.covariance import total_covariance_unscented
-from agents.localization.ekf import GATE_99, check_reset
-from agents.localization.geometry import bearings_to, wrap, wrap_angle
-from agents.localization.total import total
+from beaconswarm.agents.localization import params
+from beaconswarm.agents.localization.checks import as_array
+from beaconswarm.agents.localization.covariance import total_covariance_unscented
+from beaconswarm.agents.localization.ekf import GATE_99, check_reset
+from beaconswarm.agents.localization.geometry import bearings_to, wrap, wrap_angle
+from beaconswarm.agents.localization.total import total
 
 #: Gravity (m/s^2).
 GRAVITY = 9.81

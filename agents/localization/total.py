@@ -29,8 +29,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.localization.checks import as_array, broadcast_leading
-from agents.localization.geometry import wrap_angle
+from beaconswarm.agents.localization.checks import as_array, broadcast_leading
+from beaconswarm.agents.localization.geometry import wrap_angle
 
 #: |sin| of a bearing difference below which the pair is treated with the exact-limit branch.
 COLLINEAR_TOL = 1e-6

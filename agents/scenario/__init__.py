@@ -9,10 +9,12 @@
 The shipped scenarios are the launcher's (:mod:`launcher.scenarios`).
 """
 
-from agents.scenario.canonical import attachments, to_toml_bytes
-from agents.scenario.faults import with_faults
-from agents.scenario.load import ScenarioError, agent, load, loads, validate, with_behaviours, with_overrides
-from agents.scenario.schema import *  # noqa: F403 - the schema's public names
-from agents.scenario.schema import __all__ as _schema_all
+from beaconswarm.agents.scenario.canonical import attachments, to_toml_bytes
+from beaconswarm.agents.scenario.edit import with_faults, with_overrides
+from beaconswarm.agents.scenario.errors import ScenarioError
+from beaconswarm.agents.scenario.load import load, loads, validate
+from beaconswarm.agents.scenario.resolve import agent, with_behaviours
+from beaconswarm.agents.scenario.schema import *  # noqa: F403 - the schema's public names
+from beaconswarm.agents.scenario.schema import __all__ as _schema_all
 
 __all__ = ["attachments", "with_faults", "ScenarioError", "agent", "load", "loads", "validate", "with_behaviours", "with_overrides", "to_toml_bytes", *_schema_all]

@@ -8,7 +8,8 @@ from typing import Any
 
 import msgspec
 
-from agents.scenario.schema import Scenario
+from beaconswarm.agents.scenario.resolve import with_behaviours
+from beaconswarm.agents.scenario.schema import Scenario
 
 
 def _toml_value(value: Any) -> str:
@@ -54,8 +55,6 @@ def to_toml_bytes(s: Scenario) -> bytes:
 
     Equal scenarios give equal bytes, and ``loads(to_toml_bytes(s)) == s``.
     """
-    from agents.scenario.load import with_behaviours
-
     out: list[str] = []
     _emit(msgspec.to_builtins(with_behaviours(s)), "", "", out)
     return ("\n".join(out) + "\n").encode()
@@ -73,7 +72,7 @@ def attachments(s: Scenario) -> dict[str, bytes]:
     (``scenario.toml``) and the files the scenario names (a grid density, ``density.npy``)."""
     from pathlib import Path
 
-    from agents.scenario.schema import GridDensity
+    from beaconswarm.agents.scenario.schema import GridDensity
 
     out = {SCENARIO_ATTACHMENT: to_toml_bytes(s)}
     if s.coverage is not None and isinstance(s.coverage.density, GridDensity):

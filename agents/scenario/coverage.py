@@ -18,14 +18,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from agents.coverage import params as P
-from agents.coverage.density import bumps_density
-from agents.coverage.robot import CoverageContext
-from agents.coverage.routes import Routes, route_fields
-from agents.coverage.space import Grid, MissionSpace, grid as make_grid
-from agents.coverage.voronoi import Tessellation, tessellate
-from agents import polygon
-from agents.scenario.schema import BumpsDensity, Coverage, GridDensity, Scenario, UniformDensity, n_ticks
+from beaconswarm.agents.coverage import params as P
+from beaconswarm.agents.coverage.density import bumps_density
+from beaconswarm.agents.coverage.robot import CoverageContext
+from beaconswarm.agents.coverage.routes import Routes, route_fields
+from beaconswarm.agents.coverage.space import Grid, MissionSpace, grid as make_grid
+from beaconswarm.agents.coverage.voronoi import Tessellation, tessellate
+from beaconswarm.agents import polygon
+from beaconswarm.agents.scenario.schema import BumpsDensity, Coverage, GridDensity, Scenario, UniformDensity, n_ticks
 
 #: R(x, t): points (M, 2), simulated time (s) -> (M,).
 TimedDensity = Callable[[np.ndarray, float], np.ndarray]
@@ -200,7 +200,7 @@ def library_run(s: Scenario, iterations: int | None = None):
     same setup, starts, strategy, merge flag, radio range and holonomic kinematics, the density
     at t = 0, no loss. What the robot processes must reproduce with perfect localization on a
     lossless radio. -> ``simulate.Run`` (positions (T + 1, N, 2), robots in :attr:`CoverageSetup.robots` order)."""
-    from agents.coverage.simulate import simulate
+    from beaconswarm.agents.coverage.simulate import simulate
 
     st = setup(s)
     c = s.coverage or Coverage()

@@ -22,13 +22,14 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import msgspec
 import numpy as np
 
-from agents.scenario.schema import (
+from beaconswarm.agents.scenario.errors import translate
+from beaconswarm.agents.scenario.schema import (
     FAULT_KINDS,
     MAX_FAULTS,
     BlindFault,
@@ -132,48 +133,18 @@ def convert(table: dict[str, Any] | Any, where: str) -> Fault:
     """A fault Struct from its table (or the Struct itself); ``ValueError("<where>: <key>: <reason>")``."""
     if isinstance(table, tuple(FAULT_KINDS.values())):
         return table
-    from agents.scenario.load import _translate
-
     try:
         return msgspec.convert(table, Fault)  # type: ignore[arg-type]
     except msgspec.ValidationError as exc:
-        key, reason = _translate(exc)
+        key, reason = translate(exc)
         raise ValueError(f"{where}: {key}: {reason}") from None
-
-
-def with_faults(s: Scenario, faults: Iterable[str | dict[str, Any] | Any]) -> Scenario:
-    """``s`` with ``faults`` (``--fault`` specs, tables or Structs) added after its own, validated.
-
-    Raises :class:`agents.scenario.ScenarioError` naming the spec (``--fault 'kill:b9@5'``) or
-    the entry (``faults[3]``), the key and the reason.
-    """
-    from agents.scenario.load import ScenarioError, validate
-
-    added, named = list(s.faults), {}
-    for spec in faults:
-        where = f"--fault {spec!r}" if isinstance(spec, str) else f"faults[{len(added)}]"
-        try:
-            added.append(convert(parse(spec) if isinstance(spec, str) else spec, where))
-        except ValueError as exc:
-            text = str(exc)
-            raise ScenarioError(text if text.startswith(where) else f"{where}: {text}") from None
-        named[len(added) - 1] = where
-    try:
-        return validate(msgspec.structs.replace(s, faults=tuple(added)), s.name)
-    except ScenarioError as exc:
-        # A problem of a --fault names the spec, not its place in the list.
-        found = re.match(r"[^:]*: faults\[(\d+)\]\.?", str(exc))
-        if found is not None and int(found[1]) in named:
-            rest = str(exc)[found.end():]
-            raise ScenarioError(f"{named[int(found[1])]}: {rest}") from None
-        raise
 
 
 def problems(s: Scenario, kinds: dict[str, str], mission: np.ndarray | None) -> Iterator[tuple[str, str]]:
     """``(dotted key, reason)`` for each fault that cannot apply: ``kinds`` is agent id -> kind
     (the scenario's agents), ``mission`` the valid mission polygon (None if it is not)."""
-    from agents import polygon
-    from agents.world import sensors
+    from beaconswarm.agents import polygon
+    from beaconswarm.agents.world import sensors
 
     if len(s.faults) > MAX_FAULTS:
         yield "faults", f"{len(s.faults)} faults, more than {MAX_FAULTS}"
@@ -220,7 +191,7 @@ def problems(s: Scenario, kinds: dict[str, str], mission: np.ndarray | None) -> 
 def raised(s: Scenario, agent: str, from_tick: int = 0) -> dict[int, str]:
     """Tick -> message of each ``raise`` fault of ``agent`` due at or after ``from_tick`` (a
     restarted agent's fresh process does not throw again what its first one threw)."""
-    from agents.scenario.schema import RaiseFault
+    from beaconswarm.agents.scenario.schema import RaiseFault
 
     return {fault_tick(s, f): f.message for f in s.faults
             if isinstance(f, RaiseFault) and f.agent == agent and fault_tick(s, f) >= from_tick}
@@ -228,7 +199,7 @@ def raised(s: Scenario, agent: str, from_tick: int = 0) -> dict[int, str]:
 
 def slowed(s: Scenario, agent: str) -> dict[int, float]:
     """Tick -> wall seconds each answer of ``agent`` waits under its ``slow`` faults (the longest wins)."""
-    from agents.scenario.schema import SlowFault
+    from beaconswarm.agents.scenario.schema import SlowFault
 
     out: dict[int, float] = {}
     for f in s.faults:

@@ -1,8 +1,9 @@
 """Loading and validating scenario files: every way in names the file, the dotted key and the reason.
 
 :func:`loads` (bytes/str) and :func:`load` (a file) parse TOML into :class:`~agents.scenario.schema.Scenario`
-and run :func:`validate`, the semantic checks beyond the schema; :func:`with_overrides` applies the
-CLI's ``--seed`` / ``--duration``. Errors are :class:`ScenarioError` (a ``ValueError``):
+and run :func:`validate`, the semantic checks beyond the schema (behaviours are resolved by
+:mod:`agents.scenario.resolve`, a derived scenario made by :mod:`agents.scenario.edit`). Errors are
+:class:`ScenarioError` (a ``ValueError``):
 ``"<file>: <dotted.key>: <reason>"``.
 
 Every input is bounded (the ``MAX_*`` constants of :mod:`agents.scenario.schema`) and checked in
@@ -23,13 +24,13 @@ import sys
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any
 
 import msgspec
 import numpy as np
 
-from agents import polygon
-from agents.scenario.schema import (
+from beaconswarm.agents import polygon
+from beaconswarm.agents.scenario.schema import (
     _INFINITE_OK,
     MAX_AGENTS,
     MAX_COORDINATE,
@@ -42,14 +43,11 @@ from agents.scenario.schema import (
     MAX_NAME_LENGTH,
     MAX_NESTING,
     MAX_POINT_TESTS,
-    MAX_SEED,
     MAX_TICKS,
     MAX_TIME_NS,
     MAX_VERTICES,
     MIN_DT,
     RESERVED_IDS,
-    Loss,
-    RobotPath,
     GridDensity,
     Scenario,
     deployment_separation,
@@ -57,53 +55,11 @@ from agents.scenario.schema import (
     tick_time_ns,
     WaypointPath,
 )
-from bus.keys import check_name
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be used: the message names the file, the dotted key and the reason."""
-
-
-_FIELD = re.compile(r"(unknown|missing required) field `(?P<field>[^`]+)`")
-#: The tag values of each tagged union, by tag key (for "expected one of" in error messages).
-_TAGS = {
-    "model": tuple(kind.__struct_config__.tag for kind in get_args(Loss)),
-    "kind": tuple(kind.__struct_config__.tag for kind in get_args(RobotPath)),
-}
-#: Longest key or reason quoted in an error message: a hostile key or value can be megabytes.
-_MESSAGE_PART = 300
-
-
-def _clip(text: str, limit: int = _MESSAGE_PART) -> str:
-    """``text`` cut to ``limit`` characters (with how much was cut), for error messages."""
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
-
-
-def _brief(value: Any) -> str:
-    """``repr(value)`` for an error message, short even for a huge string or integer."""
-    try:
-        return _clip(repr(value), 80)
-    except ValueError:  # an int past Python's 4300-digit str() limit
-        return f"an {type(value).__name__} too large to print"
-
-
-def _translate(error: msgspec.ValidationError) -> tuple[str, str]:
-    """``(dotted key, reason)`` from msgspec's ``"... - at `$.radio.loss.p`"`` message."""
-    # rpartition, not a regex: linear even when an unknown key in the message is megabytes long.
-    text = str(error)
-    reason, at, tail = text.rpartition(" - at `$")
-    if at and tail.endswith("`") and "`" not in tail[:-1]:
-        path = tail[:-1].lstrip(".")
-    else:
-        reason, path = text, ""
-    field = _FIELD.search(reason)
-    if field is not None:
-        path = f"{path}.{field['field']}" if path else field["field"]
-        reason = "unknown key" if field.group(1) == "unknown" else "required key is missing"
-    elif reason.startswith("Invalid value") and path.rsplit(".", 1)[-1] in _TAGS:
-        choices = ", ".join(repr(t) for t in _TAGS[path.rsplit(".", 1)[-1]])
-        reason = f"{reason[0].lower()}{reason[1:]} (expected one of {choices})"
-    return _clip(path) or "<top level>", _clip(reason)
+from beaconswarm.agents.scenario.errors import ScenarioError
+from beaconswarm.agents.scenario.errors import clip as _clip
+from beaconswarm.agents.scenario.errors import translate as _translate
+from beaconswarm.agents.scenario.resolve import with_behaviours
+from beaconswarm.bus.keys import check_name
 
 
 # --------------------------------------------------------------------------- the raw text
@@ -248,7 +204,7 @@ def _check_canonical_size(s: Scenario, source: str) -> None:
     attaches and reloads) would exceed MAX_FILE_BYTES. Only a file over an eighth of the limit
     can get there (the defaults add < 3 MiB at MAX_AGENTS, and a value's text at most triples: a
     non-ASCII character is written as a 6-byte escape), so only those pay for the encoding."""
-    from agents.scenario.canonical import to_toml_bytes
+    from beaconswarm.agents.scenario.canonical import to_toml_bytes
 
     size = len(to_toml_bytes(s))
     if size > MAX_FILE_BYTES:
@@ -263,7 +219,7 @@ def _resolve_files(s: Scenario, source: str, search: str | None) -> Scenario:
     folder) and pinned by its sha256, so the scenario means the same bytes in every process."""
     if s.coverage is None or not isinstance(s.coverage.density, GridDensity):
         return s
-    from agents.scenario.coverage import file_sha256, load_grid_file
+    from beaconswarm.agents.scenario.coverage import file_sha256, load_grid_file
 
     spec = s.coverage.density
     path = Path(spec.file)
@@ -289,118 +245,6 @@ def _resolve_files(s: Scenario, source: str, search: str | None) -> Scenario:
         raise ScenarioError(f"{source}: coverage.density.sha256: file {str(path)!r} has sha256 {digest}, not {spec.sha256}")
     density = msgspec.structs.replace(spec, file=str(path.resolve()), sha256=digest)
     return msgspec.structs.replace(s, coverage=msgspec.structs.replace(s.coverage, density=density))
-
-
-def _agent_behaviour(agent: Any, kind: str, where: str, source: str, default: str | None = None,
-                     scenario: Scenario | None = None) -> Any:
-    """``agent`` with its ``behaviour`` table validated into its behaviour's params Struct (and a
-    robot's ``body`` resolved); raises :class:`ScenarioError` naming the dotted key."""
-    from agents import behaviours
-
-    raw = agent.behaviour
-    if isinstance(raw, msgspec.Struct) and (kind == "beacon" or agent.body is not None):
-        # Resolved already (every layer may resolve a scenario it was handed): nothing to redo.
-        return agent
-    if raw is None:
-        raw = {"kind": default or behaviours.default(kind)}
-    if isinstance(raw, msgspec.Struct):
-        name = raw.__struct_config__.tag
-        raw = msgspec.to_builtins(raw)
-    elif isinstance(raw, dict):
-        name = raw.get("kind")
-    else:
-        raise ScenarioError(f"{source}: {where}.behaviour: expected a table {{kind = \"...\"}}, got {type(raw).__name__}")
-    if not isinstance(name, str):
-        raise ScenarioError(f"{source}: {where}.behaviour.kind: required key is missing (known: {', '.join(behaviours.names())})")
-    try:
-        spec = behaviours.get(name)
-    except KeyError as exc:
-        raise ScenarioError(f"{source}: {where}.behaviour.kind: {_clip(exc.args[0])}") from None  # it quotes the name
-    if kind not in spec.kinds:
-        raise ScenarioError(f"{source}: {where}.behaviour.kind: behaviour {name!r} is for {' or '.join(spec.kinds)} agents, not a {kind}")
-    try:
-        params = msgspec.convert(raw, spec.params)
-    except msgspec.ValidationError as exc:
-        key, reason = _translate(exc)
-        raise ScenarioError(f"{source}: {where}.behaviour.{key}: {reason}") from None
-    changes: dict[str, Any] = {"behaviour": params}
-    if kind == "robot":
-        from agents.world import bodies
-
-        body = agent.body or (spec.body if spec.body != "static" else "unicycle")
-        if body not in bodies.MODELS or body == "static":
-            known = ", ".join(repr(b) for b in bodies.MODELS if b != "static")
-            raise ScenarioError(f"{source}: {where}.body: unknown body model {body!r} for a robot (known: {known})")
-        sensors = spec.sensors_of(agent, scenario) if scenario is not None else spec.sensors
-        # odometry is a body's own inputs: (v, omega) of a unicycle, or the attitude and yaw rate of
-        # a quadrotor, which only a quadrotor's behaviour reads
-        needed = "quadrotor" if spec.body == "quadrotor" else "unicycle"
-        if "odometry" in sensors and body != needed:
-            raise ScenarioError(f"{source}: {where}.body: behaviour {name!r} reads odometry, which needs body = \"{needed}\", got {body!r}")
-        changes["body"] = body
-    return msgspec.structs.replace(agent, **changes)
-
-
-def with_behaviours(s: Scenario, source: str = "<scenario>", search: str | None = None) -> Scenario:
-    """``s`` after importing its plugins, with every agent's behaviour resolved (see
-    :func:`_agent_behaviour`)."""
-    from agents import behaviours
-
-    try:
-        behaviours.load_plugins(s.plugins, search)
-    except ImportError as exc:
-        raise ScenarioError(f"{source}: plugins: {exc}") from None
-    # With a [deployment] table the beacons design and the deployers carry, unless they say otherwise.
-    beacon_default = "designer" if s.deployment is not None else None
-    deployers = {d.id for d in s.deployment.deployers} if s.deployment is not None else set()
-    # With a [coverage] table the robots cover: on a holonomic body when they know their true
-    # position, on a unicycle (odometry for the EKF) when they localize.
-    robot_default = "coverage" if s.coverage is not None else None
-    beacons = tuple(_agent_behaviour(b, "beacon", f"beacons[{i}]", source, beacon_default) for i, b in enumerate(s.beacons))
-    robots = tuple(
-        _agent_behaviour(_coverage_body(r, s), "robot", f"robots[{i}]", source, "deployer" if r.id in deployers else robot_default, s)
-        for i, r in enumerate(s.robots)
-    )
-    return msgspec.structs.replace(s, beacons=beacons, robots=robots)
-
-
-def _coverage_body(r: Any, s: Scenario) -> Any:
-    """A coverage robot without a ``body``: holonomic with perfect localization, else unicycle."""
-    if s.coverage is None or r.body is not None:
-        return r
-    raw = r.behaviour
-    if raw is None:
-        name = "coverage"
-    elif isinstance(raw, msgspec.Struct):
-        name = raw.__struct_config__.tag
-    else:
-        name = raw.get("kind") if isinstance(raw, dict) else None
-    if name != "coverage":
-        return r
-    return msgspec.structs.replace(r, body="holonomic" if s.coverage.localization == "perfect" else "unicycle")
-
-
-def agent(kind: str, spec: dict[str, Any], source: str = "<spawn>") -> Any:
-    """One agent's scenario Struct (``Beacon`` / ``Robot``) from its table, behaviour resolved:
-    how a spawn request becomes an agent. Raises :class:`ScenarioError`."""
-    from agents.scenario.schema import Beacon, Robot
-
-    struct = {"beacon": Beacon, "robot": Robot}.get(kind)
-    if struct is None:
-        raise ScenarioError(f"{source}: kind: expected 'beacon' or 'robot', got {kind!r}")
-    try:
-        value = msgspec.convert(spec, struct)
-    except msgspec.ValidationError as exc:
-        key, reason = _translate(exc)
-        raise ScenarioError(f"{source}: {key}: {reason}") from None
-    # The scenario's id rules (the schema bounds the length): a spawned id names keys too.
-    try:
-        check_name(value.id, "agent id")
-    except ValueError as exc:
-        raise ScenarioError(f"{source}: id: {exc}") from None
-    if value.id in RESERVED_IDS:
-        raise ScenarioError(f"{source}: id: agent id {value.id!r} is reserved for a process ({', '.join(sorted(RESERVED_IDS))})")
-    return _agent_behaviour(value, kind, kind, source)
 
 
 def load(path: Path | str) -> Scenario:
@@ -527,7 +371,7 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
 
     perfect = set()
     if s.coverage is not None and s.coverage.localization == "perfect":
-        from agents.scenario.coverage import coverage_robots
+        from beaconswarm.agents.scenario.coverage import coverage_robots
 
         perfect = set(coverage_robots(s))  # they read the truth: their localize flag is moot
     localizing = [r.id for r in s.robots if r.localize and r.id not in perfect]
@@ -543,7 +387,7 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
     if s.coverage is not None:
         yield from _coverage_problems(s, mission if mission_ok else None)
     if mission_ok and s.sensors.occluders:
-        from agents.scenario.coverage import polygons_inside_problems
+        from beaconswarm.agents.scenario.coverage import polygons_inside_problems
 
         yield from polygons_inside_problems(mission, s.sensors.occluders, "sensors.occluders", "occluder")
 
@@ -576,7 +420,7 @@ def _problems(s: Scenario) -> Iterator[tuple[str, str]]:
                     yield f"radio.links[{i}].{end}[{m}]", f"unknown agent id {agent_id!r}"
 
     if s.faults:
-        from agents.scenario import faults
+        from beaconswarm.agents.scenario import faults
 
         kinds = {b.id: "beacon" for b in s.beacons} | {r.id: "robot" for r in s.robots}
         yield from faults.problems(s, kinds, mission if mission_ok else None)
@@ -668,7 +512,7 @@ def _deployment_problems(s: Scenario, seen: dict[str, str], mission: np.ndarray 
 
 def _coverage_problems(s: Scenario, mission: np.ndarray | None) -> Iterator[tuple[str, str]]:
     """The ``[coverage]`` table's checks beyond the schema (obstacles, starts, density, timing)."""
-    from agents.scenario.coverage import coverage_robots, obstacle_problems, space_of
+    from beaconswarm.agents.scenario.coverage import coverage_robots, obstacle_problems, space_of
 
     c = s.coverage
     assert c is not None
@@ -725,19 +569,3 @@ def validate(s: Scenario, source: str = "<scenario>") -> Scenario:
         # Clipped: a reason may list every robot id, or quote a value.
         raise ScenarioError(f"{source}: {key}: {_clip(reason, 1000)}")
     return s
-
-
-def with_overrides(s: Scenario, seed: int | None = None, duration: float | None = None) -> Scenario:
-    """``s`` with the CLI's ``--seed`` / ``--duration`` applied (None keeps the scenario's)."""
-    changes: dict[str, Any] = {}
-    if seed is not None:
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
-            raise ScenarioError(f"--seed: must be an integer from 0 to {MAX_SEED} (2^63 - 1: TOML's integers), got {_brief(seed)}")
-        changes["seed"] = seed
-    if duration is not None:
-        if isinstance(duration, bool) or not (isinstance(duration, (int, float)) and 0 < duration <= MAX_DURATION):
-            raise ScenarioError(f"--duration: must be a positive number of seconds, at most {MAX_DURATION:g}, got {_brief(duration)}")
-        changes["duration"] = float(duration)
-    return validate(msgspec.structs.replace(s, **changes), f"{s.name} (with overrides)")
-
-

@@ -76,11 +76,11 @@ from typing import Annotated, Any, Literal, Union
 import msgspec
 import numpy as np
 
-from agents.coverage import params as cover
-from agents.deployment import params as deploy
-from agents.localization import params as thesis
-from agents import polygon
-from bus import radio as radio_model
+from beaconswarm.agents.coverage import params as cover
+from beaconswarm.agents.deployment import params as deploy
+from beaconswarm.agents.localization import params as thesis
+from beaconswarm.agents import polygon
+from beaconswarm.bus import radio as radio_model
 __all__ = ["TAU", "MAX_ID_LENGTH", "MAX_NAME_LENGTH", "MAX_AGENTS", "MAX_INT", "MAX_SEED", "MIN_DT", "MAX_DURATION", "MAX_TICKS", "MAX_TIME_NS", "MAX_VERTICES", "MAX_OBSTACLES", "MAX_LINK_OVERRIDES", "MAX_COORDINATE", "MAX_WAYPOINTS", "MAX_POINT_TESTS", "MAX_FILE_BYTES", "MAX_NESTING", "MAX_KEY_PARTS", "MAX_PATH_LENGTH", "MAX_GRID_CELLS", "MAX_DENSITY_FILE_BYTES", "MAX_PER_SIDE", "Probability", "Variance", "Positive", "NonNegative", "Count", "Point", "Id", "Vertices", "RESERVED_IDS", "ThesisPath", "WaypointPath", "RobotPath", "Beacon", "Robot", "Sensors", "NoLoss", "Bernoulli", "GilbertElliott", "Loss", "Partition", "Decibel", "Bits", "JoulesPerBit", "Propagation", "DEFAULT_QUEUE", "Capacity", "Jitter", "Collisions", "Energy", "LinkOverride", "Radio", "Localization", "Deployer", "Deployment", "deployment_separation", "deployment_self_range", "Bump", "UniformDensity", "BumpsDensity", "GridDensity", "DensitySpec", "StaticSensors", "Coverage", "COVERAGE_STRATEGIES", "MAX_FAULTS", "MAX_HANG_S", "MAX_SLOW_MS", "KillFault", "RestartFault", "HangFault", "RaiseFault", "DisplaceFault", "KidnapFault", "BlindFault", "SlipFault", "JamFault", "CorruptFault", "SlowFault", "Fault", "FAULT_KINDS", "Scenario", "ends_when_quiet", "n_ticks", "tick_time_ns", "agent_ids", "describe", "loss_model", "mission_contains"]
 
 TAU = 2.0 * math.pi

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import msgspec
 
-from agents.scenario.load import ScenarioError
-from agents.scenario.schema import Scenario
+from beaconswarm.agents.scenario.errors import ScenarioError
+from beaconswarm.agents.scenario.schema import Scenario
 
 
 class Stored(msgspec.Struct, frozen=True):

@@ -19,13 +19,13 @@ from typing import Any
 
 import numpy as np
 
-from agents import behaviours
-from agents import scenario as scn
-from agents.localization import occlusion
-from agents.world import bodies, medium, sensors
-from agents.world.faults import WorldFaults
-from bus import channel, lockstep
-from bus.messages import Links, Sense, Truths
+from beaconswarm.agents import behaviours
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.localization import occlusion
+from beaconswarm.agents.world import bodies, medium, sensors
+from beaconswarm.agents.world.faults import WorldFaults
+from beaconswarm.bus import channel, lockstep
+from beaconswarm.bus.messages import Links, Sense, Truths
 
 
 @dataclass
@@ -159,7 +159,7 @@ class World:
         """Cut every moving agent's move from ``before`` (N, 2) at the ``[coverage]`` mission's
         obstacles and boundary; set :attr:`blocked`."""
         if self._space is None:
-            from agents.scenario.coverage import space_of
+            from beaconswarm.agents.scenario.coverage import space_of
 
             self._space = space_of(self.scenario)
         for i, a in enumerate(self.ids):

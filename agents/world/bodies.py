@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.localization import quadrotor, unicycle, wrap_angle
+from beaconswarm.agents.localization import quadrotor, unicycle, wrap_angle
 
 
 def advance_static(poses: np.ndarray, actuations: np.ndarray, agents: Sequence[Any], dt: float,

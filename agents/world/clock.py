@@ -30,13 +30,13 @@ from typing import Any
 
 import msgspec
 
-from agents import scenario as scn
-from agents.world import World
-from agents.world.medium import Medium
-from agents.world import faults as world_faults
-from bus import keys
-from bus.transport import reject_counted
-from bus.messages import Control, Done, Hello, Join, Leave, Spawn, Stats, Tick
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.world import World
+from beaconswarm.agents.world.medium import Medium
+from beaconswarm.agents.world import faults as world_faults
+from beaconswarm.bus import keys
+from beaconswarm.bus.transport import reject_counted
+from beaconswarm.bus.messages import Control, Done, Hello, Join, Leave, Spawn, Stats, Tick
 
 #: Wall seconds the world waits for one tick's ``Done`` messages before declaring the laggards stalled.
 STALL_S = 60.0

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from agents import scenario as scn
-from agents.scenario.faults import fault_tick, fault_window, rejoin_tick
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario.faults import fault_tick, fault_window, rejoin_tick
 
 
 class WorldFaults:

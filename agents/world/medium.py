@@ -30,8 +30,8 @@ from typing import Any
 
 import msgspec
 
-from agents import scenario as scn
-from bus import channel, radio
+from beaconswarm.agents import scenario as scn
+from beaconswarm.bus import channel, radio
 
 
 class Medium:

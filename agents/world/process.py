@@ -7,17 +7,17 @@ import sys
 import threading
 import time
 
-from agents import scenario as scn
-from agents.scenario.stored import Stored, resolve
-from agents.world.clock import STALL_S, Clock
-from bus import keys, lockstep
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario.stored import Stored, resolve
+from beaconswarm.agents.world.clock import STALL_S, Clock
+from beaconswarm.bus import keys, lockstep
 
 
 def main(connect: str, run: str, s: scn.Scenario | Stored, realtime: bool = False, stall_s: float = STALL_S) -> None:
     """Body of the world process: lockstep clock until the final tick (or SIGTERM); ``s`` the
     scenario or where the launcher stored it (:mod:`agents.scenario.stored`)."""
     s = resolve(s)
-    from bus import session
+    from beaconswarm.bus import session
 
     stop = threading.Event()
     lockstep.install_stop_signals(stop)

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.localization import bearings_to, occlusion, quadrotor, wrap_angle
-from bus.messages import Bearing
+from beaconswarm.agents.localization import bearings_to, occlusion, quadrotor, wrap_angle
+from beaconswarm.bus.messages import Bearing
 
 
 def read_odometry(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
@@ -104,8 +104,8 @@ def read_density(world: Any, readers: Sequence[int]) -> list[dict[str, Any]]:
     """``readings["density"]`` of each reader: ``cells`` (flat grid indices) and ``values`` (R there)."""
     if world.scenario.coverage is None:
         return [{} for _ in readers]
-    from agents.coverage.robot import sensing_margin
-    from agents.scenario.coverage import setup as coverage_setup
+    from beaconswarm.agents.coverage.robot import sensing_margin
+    from beaconswarm.agents.scenario.coverage import setup as coverage_setup
 
     setup = coverage_setup(world.scenario)
     grid = setup.grid

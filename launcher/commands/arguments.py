@@ -87,7 +87,7 @@ def host_count(text: str) -> int | str:
 
 def topology(text: str) -> str:
     """A router topology (:data:`launcher.runner.TOPOLOGIES`)."""
-    from launcher.runner import TOPOLOGIES
+    from beaconswarm.launcher.runner import TOPOLOGIES
 
     if text not in TOPOLOGIES:
         raise argparse.ArgumentTypeError(f"expected one of {', '.join(TOPOLOGIES)}, got {text!r}")

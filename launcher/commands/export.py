@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from launcher.errors import UsageError
+from beaconswarm.launcher.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,8 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _export(args: argparse.Namespace) -> int:
     import json
 
-    from recordings.errors import RecordingError
-    from recordings.foxglove import export
+    from beaconswarm.recordings.errors import RecordingError
+    from beaconswarm.recordings.foxglove import export
 
     src, dst = Path(args.input), Path(args.output)
     if not args.foxglove:

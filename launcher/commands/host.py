@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import socket
 
-from launcher.commands.arguments import endpoint, reachable
-from launcher.errors import UsageError
+from beaconswarm.launcher.commands.arguments import endpoint, reachable
+from beaconswarm.launcher.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,8 +22,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _host(args: argparse.Namespace) -> int:
-    from bus import keys
-    from launcher import host
+    from beaconswarm.bus import keys
+    from beaconswarm.launcher import host
 
     name = args.name or socket.gethostname().split(".")[0]
     try:

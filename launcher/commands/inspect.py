@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from launcher.errors import UsageError
+from beaconswarm.launcher.errors import UsageError
 
 #: Exit code of ``--check`` for a file with problems (the CLI's code for bad input).
 EXIT_DAMAGED = 2
@@ -34,10 +34,10 @@ def _inspect(args: argparse.Namespace) -> int:
     ``--check``: the integrity report; ``--scenario``: the attached scenario TOML)."""
     import json
 
-    from recordings.digest import digest
-    from recordings.errors import RecordingError
-    from recordings.check import check, format_check
-    from recordings.inspect import format_links, format_summary, summarize
+    from beaconswarm.recordings.digest import digest
+    from beaconswarm.recordings.errors import RecordingError
+    from beaconswarm.recordings.check import check, format_check
+    from beaconswarm.recordings.inspect import format_links, format_summary, summarize
 
     path = Path(args.file)
     if args.check and args.digest:
@@ -72,8 +72,8 @@ def _inspect(args: argparse.Namespace) -> int:
 
 def _scenario_toml(path: Path) -> str:
     """The recording's ``scenario.toml`` attachment (``UsageError`` if it has none)."""
-    from agents.scenario.canonical import SCENARIO_ATTACHMENT
-    from recordings.reader import attachments
+    from beaconswarm.agents.scenario.canonical import SCENARIO_ATTACHMENT
+    from beaconswarm.recordings.reader import attachments
 
     attached = attachments(path)
     if SCENARIO_ATTACHMENT not in attached:

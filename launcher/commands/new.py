@@ -11,8 +11,8 @@ import os
 import sys
 from pathlib import Path
 
-from launcher.errors import UsageError
-from launcher.generator import add_arguments
+from beaconswarm.launcher.errors import UsageError
+from beaconswarm.launcher.generator import add_arguments
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,7 +38,7 @@ def _check_output(path: Path, force: bool) -> None:
 
 def _new(args: argparse.Namespace) -> int:
     """Generate (every option checked first), then write the TOML to ``-o`` or stdout."""
-    from launcher import generator
+    from beaconswarm.launcher import generator
 
     if args.force and args.output is None:
         raise UsageError("--force: only with -o FILE (stdout is never refused)")

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from launcher.errors import UsageError
+from beaconswarm.launcher.errors import UsageError
 
 #: Exit code when not one message could be recovered (the output file is still written).
 EXIT_NOTHING = 1
@@ -26,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _recover(args: argparse.Namespace) -> int:
     """Write the recovered file and say what was kept and what was dropped."""
-    from recordings.recover import recover
+    from beaconswarm.recordings.recover import recover
 
     broken, fixed = Path(args.file), Path(args.output)
     try:

@@ -9,8 +9,8 @@ import math
 import sys
 from pathlib import Path
 
-from launcher.commands.arguments import endpoint, positive_float, reachable
-from launcher.errors import UsageError
+from beaconswarm.launcher.commands.arguments import endpoint, positive_float, reachable
+from beaconswarm.launcher.errors import UsageError
 
 #: Wall seconds ``--control`` waits for the player's answer.
 CONTROL_TIMEOUT_S = 3.0
@@ -69,8 +69,8 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _control_args(words: list[str]) -> tuple[str, str, str, float | None]:
-    from bus import keys
-    from recordings.replay import VERBS
+    from beaconswarm.bus import keys
+    from beaconswarm.recordings.replay import VERBS
 
     if not 3 <= len(words) <= 4:
         raise UsageError(f"--control takes ENDPOINT RUN VERB [VALUE], got {' '.join(words)!r}")
@@ -100,8 +100,8 @@ def control(where: str, run: str, verb: str, value: float | None = None,
     """Send one control query to the replay of ``run`` through the router at ``where``; print its reply."""
     import msgspec
 
-    from bus import keys, session
-    from recordings.replay import Control
+    from beaconswarm.bus import keys, session
+    from beaconswarm.recordings.replay import Control
 
     why = reachable(where)
     if why is not None:
@@ -120,9 +120,9 @@ def replay(args: argparse.Namespace) -> int:
     """Check everything, then publish (own router unless ``--connect``)."""
     import contextlib
 
-    from bus import session
-    from recordings.reader import records
-    from recordings.replay import Player, recorded_run, select
+    from beaconswarm.bus import session
+    from beaconswarm.recordings.reader import records
+    from beaconswarm.recordings.replay import Player, recorded_run, select
 
     path = Path(args.file)
     try:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from launcher.errors import UsageError
+from beaconswarm.launcher.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from recordings.report import report
+    from beaconswarm.recordings.report import report
 
     out = Path(args.output)
     if out.exists() and not out.is_file():

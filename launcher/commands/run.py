@@ -7,10 +7,10 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from launcher.commands.arguments import bindable, endpoint, host_count, port, positive_float, reachable, seed, topology
-from launcher.errors import UsageError
-from launcher.generator import add_arguments
-from launcher.progress import TickProgress
+from beaconswarm.launcher.commands.arguments import bindable, endpoint, host_count, port, positive_float, reachable, seed, topology
+from beaconswarm.launcher.errors import UsageError
+from beaconswarm.launcher.generator import add_arguments
+from beaconswarm.launcher.progress import TickProgress
 
 #: ``swarm run``/``demo`` exit codes (documented in the README): 0 the run completed cleanly,
 #: 1 it ran but something failed (a process crashed or was dropped as stalled, the recorder died
@@ -21,7 +21,7 @@ EXIT_SIGNAL = 130
 LIVE_PORT = 8765
 
 if TYPE_CHECKING:
-    from agents import scenario as scn
+    from beaconswarm.agents import scenario as scn
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -82,7 +82,7 @@ def _summary_table(path: Path, result: Any) -> str:
     if result.rejected:
         rows.append(("messages rejected", str(result.rejected)))
     try:
-        from recordings import inspect
+        from beaconswarm.recordings import inspect
 
         summary = inspect.summarize(path)
     except Exception as exc:  # the summary is a courtesy; the run itself is over
@@ -107,8 +107,8 @@ def _summary_table(path: Path, result: Any) -> str:
 
 def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
     """Run ``s`` with the CLI's options; prints the recording's path and summary; the exit code."""
-    from agents import scenario as scn
-    from launcher import runner
+    from beaconswarm.agents import scenario as scn
+    from beaconswarm.launcher import runner
 
     s = scn.with_overrides(s, seed=args.seed, duration=args.duration)
     if args.fault:
@@ -133,7 +133,7 @@ def launch(s: scn.Scenario, args: argparse.Namespace) -> int:
     print(f"swarm: {s.name}: {len(s.beacons)} beacons, {len(s.robots)} robots, {scn.n_ticks(s)} ticks of {s.dt} s, seed {s.seed}, {where}", file=sys.stderr)
     try:
         if args.inproc:
-            from launcher.inproc import execute_inproc
+            from beaconswarm.launcher.inproc import execute_inproc
 
             result = execute_inproc(s, out, realtime=args.realtime, progress=shown)
         else:
@@ -178,7 +178,7 @@ def _check_viewers(out: Path, args: argparse.Namespace) -> None:
 
 def _export_foxglove(path: Path, dst: Path) -> str | None:
     """Write the Foxglove-ready copy of the finished recording; a failure is reported, not raised."""
-    from recordings.foxglove import export
+    from beaconswarm.recordings.foxglove import export
 
     try:
         result = export(path, dst)
@@ -207,7 +207,7 @@ def _check_out(out: Path, option: str = "--out") -> None:
 
 def _demo(args: argparse.Namespace) -> int:
     """``swarm demo``: the embedded default scenario."""
-    from launcher import scenarios
+    from beaconswarm.launcher import scenarios
 
     return launch(scenarios.demo(), args)
 
@@ -216,8 +216,8 @@ def _run(args: argparse.Namespace) -> int:
     """``swarm run SCENARIO.toml``: a scenario file, validated before any process starts; or
     ``swarm run --beacons N --robots M ...``: the scenario ``swarm new`` would write (exactly
     one of the two)."""
-    from agents import scenario as scn
-    from launcher import generator
+    from beaconswarm.agents import scenario as scn
+    from beaconswarm.launcher import generator
 
     generated = args.beacons is not None or args.robots is not None
     if args.scenario is not None and generated:

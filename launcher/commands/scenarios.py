@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from launcher.errors import UsageError
+from beaconswarm.launcher.errors import UsageError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,7 +34,7 @@ def source(name: str) -> str:
     """The shipped file's TOML text, comments included (``UsageError`` naming the known ones)."""
     import importlib.resources
 
-    from launcher import scenarios
+    from beaconswarm.launcher import scenarios
 
     known = scenarios.examples()
     stem = name[: -len(".toml")] if name.endswith(".toml") else name
@@ -57,7 +57,7 @@ def description(text: str) -> str:
 
 def listing() -> list[dict]:
     """One row per shipped scenario: name, beacons (at the start), robots, duration (s), description."""
-    from launcher import scenarios
+    from beaconswarm.launcher import scenarios
 
     rows = []
     for name in scenarios.examples():

@@ -1,5 +1,5 @@
 """``swarm sweep SCENARIO --seeds A..B --set KEY=V1,V2 ...``: Monte Carlo sweeps over seeds and
-scenario parameters (:mod:`launcher.sweep`): every run recorded and summarized, one table, the
+scenario parameters (:mod:`launcher.lab.sweep`): every run recorded and summarized, one table, the
 mean and 95 % confidence interval of every metric per setting, resumable after an interrupt."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from launcher.commands.arguments import positive_int
+from beaconswarm.launcher.commands.arguments import positive_int
 
 #: Exit codes (as ``swarm run``'s): 0 every run completed cleanly, 1 a run failed or had a
 #: problem (listed on stderr; run the same command again to retry it), 2 bad input (nothing
@@ -44,14 +44,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from launcher import sweep
+    from beaconswarm.launcher.lab import sweep
 
     s, source, search = sweep.resolve_scenario(args.scenario)
     seeds = sweep.parse_seeds(args.seeds) if args.seeds is not None else (s.seed,)
     sets = [sweep.parse_set(text) for text in args.sets]
     metrics = [sweep.check_metric(m) for m in args.plot]
     if args.jobs > sweep.cores():
-        from launcher.errors import UsageError
+        from beaconswarm.launcher.errors import UsageError
 
         raise UsageError(f"--jobs: {args.jobs}: this machine runs at most {sweep.cores()} jobs at once (its cores)")
     p = sweep.plan(s, sets, seeds, source=source, search=search)  # every run validated: nothing starts otherwise

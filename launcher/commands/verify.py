@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from launcher.commands.arguments import seed
+from beaconswarm.launcher.commands.arguments import seed
 
 #: Exit code when the re-run records something else (0: identical; 2: bad input).
 EXIT_DIFFERENT = 1
@@ -22,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _verify(args: argparse.Namespace) -> int:
-    from launcher.verify import format_verify, verify
+    from beaconswarm.launcher.verify import format_verify, verify
 
     result = verify(args.file, seed=args.seed)
     print(json.dumps(result, indent=2) if args.json else format_verify(result))

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import importlib.resources
 
-from agents.scenario import Scenario, loads
-from launcher.errors import UsageError
+from beaconswarm.agents.scenario import Scenario, loads
+from beaconswarm.launcher.errors import UsageError
 
 
 def examples() -> list[str]:

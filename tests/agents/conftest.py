@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from bus.codec import decode
+from beaconswarm.bus.codec import decode
 
 
 class KeepingTransport:

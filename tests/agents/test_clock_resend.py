@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from agents import scenario as scn
-from agents.world import clock as clock_module
-from agents.world.clock import Clock
-from bus import keys
-from bus.codec import encode
-from bus.messages import Hello
-from launcher.scenarios import demo
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.world import clock as clock_module
+from beaconswarm.agents.world.clock import Clock
+from beaconswarm.bus import keys
+from beaconswarm.bus.codec import encode
+from beaconswarm.bus.messages import Hello
+from beaconswarm.launcher.scenarios import demo
 
 
 def test_an_agent_silent_for_resend_s_gets_its_row_and_reading_again(transport):

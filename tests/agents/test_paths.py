@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from agents import paths
-from agents import scenario as sc
+from beaconswarm.agents import paths
+from beaconswarm.agents import scenario as sc
 
 
 def unicycle(pose, v, omega, dt):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents import polygon as P
+from beaconswarm.agents import polygon as P
 
 ELL = [(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)]
 

@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agents import scenario as sc
-from agents.scenario import ScenarioError
-from launcher import scenarios as shipped
-from launcher.errors import UsageError
+from beaconswarm.agents import scenario as sc
+from beaconswarm.agents.scenario import ScenarioError
+from beaconswarm.launcher import scenarios as shipped
+from beaconswarm.launcher.errors import UsageError
 
 SCENARIOS = Path(shipped.__file__).parent
 

@@ -12,11 +12,11 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents import scenario as sc
-from agents.scenario import ScenarioError
+from beaconswarm.agents import scenario as sc
+from beaconswarm.agents.scenario import ScenarioError
 
 #: The loader module itself (``agents.scenario.load`` the attribute is the ``load`` function).
-L = importlib.import_module("agents.scenario.load")
+L = importlib.import_module("beaconswarm.agents.scenario.load")
 
 BASE = """\
 name = "bounds"

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-import agents.scenario as scn
-from agents.scenario import faults
-from launcher import scenarios
+import beaconswarm.agents.scenario as scn
+from beaconswarm.agents.scenario import faults
+from beaconswarm.launcher import scenarios
 
 
 @pytest.fixture(scope="module")

@@ -23,10 +23,10 @@ import msgspec
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from agents import scenario as sc
-from agents.scenario import ScenarioError
-from launcher import cli
-from launcher import scenarios as shipped
+from beaconswarm.agents import scenario as sc
+from beaconswarm.agents.scenario import ScenarioError
+from beaconswarm.launcher import cli
+from beaconswarm.launcher import scenarios as shipped
 
 SCENARIOS = sorted(Path(shipped.__file__).parent.glob("*.toml"))
 TEXTS = {p.stem: p.read_text() for p in SCENARIOS}
@@ -274,7 +274,7 @@ def _cli_run(path: Path, *options: str) -> tuple[int, str]:
         return 0
 
     err = io.StringIO()
-    with mock.patch("launcher.commands.run.launch", launch), contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+    with mock.patch("beaconswarm.launcher.commands.run.launch", launch), contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         try:
             code = cli.main(["run", str(path), *options])
         except SystemExit as exc:  # argparse refusing an option's format

@@ -5,10 +5,11 @@ import pickle
 
 import pytest
 
-from agents import scenario as scn
-from agents.scenario import stored
-from bus import access
-from launcher import bench_swarm, scenarios as shipped
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario import stored
+from beaconswarm.bus import access
+from beaconswarm.launcher import scenarios as shipped
+from beaconswarm.launcher.scenarios import sized
 
 
 def _store(s: scn.Scenario, path) -> stored.Stored:
@@ -18,7 +19,7 @@ def _store(s: scn.Scenario, path) -> stored.Stored:
 
 
 def test_a_stored_scenario_reads_back_equal_from_a_user_only_file(tmp_path):
-    for s in (shipped.example("coverage"), bench_swarm.swarm_scenario(1000, 1.0)):
+    for s in (shipped.example("coverage"), sized.swarm_scenario(1000, 1.0)):
         ref = _store(s, tmp_path / f"{s.name}.scenario.pickle")
         assert stored.resolve(ref) == s
         assert (tmp_path / f"{s.name}.scenario.pickle").stat().st_mode & 0o777 == 0o600

@@ -6,10 +6,10 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents import behaviours
-from agents import localization as loc
-from agents.world import World
-from agents import scenario as scn
+from beaconswarm.agents import behaviours
+from beaconswarm.agents import localization as loc
+from beaconswarm.agents.world import World
+from beaconswarm.agents import scenario as scn
 
 
 def scenario(**changes):

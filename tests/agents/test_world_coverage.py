@@ -6,11 +6,11 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents import localization as loc
-from agents import scenario as scn
-from agents.coverage.robot import sense
-from agents.scenario.coverage import setup, space_of
-from agents.world import World, sensors
+from beaconswarm.agents import localization as loc
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.coverage.robot import sense
+from beaconswarm.agents.scenario.coverage import setup, space_of
+from beaconswarm.agents.world import World, sensors
 
 BASE = """
 name = "wc"

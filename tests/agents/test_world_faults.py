@@ -11,9 +11,9 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from bus import keys
-from launcher import scenarios
-from recordings import reader
+from beaconswarm.bus import keys
+from beaconswarm.launcher import scenarios
+from beaconswarm.recordings import reader
 
 DURATION = 6.0
 DT = 0.1
@@ -31,7 +31,7 @@ def by_tick(view, kind: str, agent: str) -> dict[int, object]:
 @pytest.fixture(scope="module")
 def plain(tmp_path_factory):
     """The demo without faults (the reference every fault is compared with)."""
-    from launcher.testing import run
+    from beaconswarm.launcher.testing import run
 
     return run("demo", tmp_path_factory.mktemp("plain") / "plain.mcap", duration=DURATION)
 
@@ -162,7 +162,7 @@ def entries_without_faults(view) -> list:
     """The digest's entries but the fault records (and the world's count of them)."""
     import json
 
-    from recordings.digest import canonical_entries
+    from beaconswarm.recordings.digest import canonical_entries
 
     out = []
     for sim_ns, key, payload in canonical_entries((r.sim_ns, r.key, r.data) for r in reader.records(view.path)):

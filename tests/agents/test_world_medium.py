@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents import scenario as sc
-from agents.world.medium import Medium, rows_with
-from bus import channel, radio
+from beaconswarm.agents import scenario as sc
+from beaconswarm.agents.world.medium import Medium, rows_with
+from beaconswarm.bus import channel, radio
 
 
 def table(positions: dict[str, tuple[float, float]], radio_section: sc.Radio) -> channel.LinkTable:

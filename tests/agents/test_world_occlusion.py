@@ -7,13 +7,13 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents import scenario as scn
-from agents.localization import occlusion
-from agents.world import World
-from bus import keys
-from launcher import scenarios
-from launcher.testing import run
-from recordings import reader
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.localization import occlusion
+from beaconswarm.agents.world import World
+from beaconswarm.bus import keys
+from beaconswarm.launcher import scenarios
+from beaconswarm.launcher.testing import run
+from beaconswarm.recordings import reader
 
 #: A wall between the demo's r2 (driving up x = 0.8) and b4 (0.9, 0.9): it hides b4 from the
 #: lower part of r2's first leg, not from its top.

@@ -6,12 +6,12 @@ publish on ``done/<agent>``; these are the messages that then stalled or steered
 
 from __future__ import annotations
 
-from agents import scenario as scn
-from agents.world.clock import Clock
-from bus import keys
-from bus.codec import encode
-from bus.messages import Control, Done, Hello
-from launcher.scenarios import demo
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.world.clock import Clock
+from beaconswarm.bus import keys
+from beaconswarm.bus.codec import encode
+from beaconswarm.bus.messages import Control, Done, Hello
+from beaconswarm.launcher.scenarios import demo
 
 
 def rejected(t) -> list[Control]:

@@ -9,8 +9,8 @@ import time
 import pytest
 import zenoh
 
-from bus import access as acl
-from bus import keys, session
+from beaconswarm.bus import access as acl
+from beaconswarm.bus import keys, session
 
 RUN = "acl-s1-0badcafe"
 AGENTS = ["b1", "r1", "observer"]  # an agent may be called like a role: it is not that role

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bus import channel
-from bus.channel import OUT_OF_RANGE, Link, LinkModel, decide, link_table
-from agents.scenario import Bernoulli, GilbertElliott, NoLoss, Partition, Radio
+from beaconswarm.bus import channel
+from beaconswarm.bus.channel import OUT_OF_RANGE, Link, LinkModel, decide, link_table
+from beaconswarm.agents.scenario import Bernoulli, GilbertElliott, NoLoss, Partition, Radio
 
 RUN_SEED = 20261212
 
@@ -221,7 +221,7 @@ def test_decide_is_pure_and_depends_on_every_argument():
 
 CHILD = """
 import sys
-from bus.channel import Link, decide
+from beaconswarm.bus.channel import Link, decide
 link = Link(in_range=True, loss=0.4, burst=True, latency=2, duplicate=0.3)
 for seq in range(300):
     d = decide(12345, "robot-1", "beacon.7", seq, link)

@@ -15,8 +15,8 @@ import math
 import numpy as np
 import pytest
 
-from agents import scenario as sc
-from bus import channel, radio
+from beaconswarm.agents import scenario as sc
+from beaconswarm.bus import channel, radio
 
 N = 10_000
 Z99 = 2.576
@@ -127,7 +127,7 @@ def test_a_link_out_of_range_resumes_its_shadowing_series():
 
 def test_a_wall_takes_its_loss_off_the_snr_of_the_links_through_it():
     s = sc.Radio(propagation=sc.Propagation(wall_loss=12.5))
-    from agents.localization import occlusion
+    from beaconswarm.agents.localization import occlusion
 
     wall = [np.array([[0.9, -1.0], [1.1, -1.0], [1.1, 1.0], [0.9, 1.0]])]
     model = channel.LinkModel(s, 0.1, np.random.default_rng(0), walls=lambda a, b: occlusion.obstacles_crossed(a, b, wall))

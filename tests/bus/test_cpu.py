@@ -1,4 +1,4 @@
-"""bus.cpu: the pin of numpy's kernels, and the refusal to compute a run without it."""
+"""beaconswarm.bus.cpu: the pin of numpy's kernels, and the refusal to compute a run without it."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from bus import cpu
+from beaconswarm.bus import cpu
 
 
 def test_pin_asks_numpy_for_no_dispatch_target_and_drops_a_disable_list():
@@ -35,10 +35,10 @@ def test_this_interpreter_is_pinned_by_the_projects_import():
 NUMPY_FIRST = r"""
 import json, sys
 import numpy
-from bus import cpu
-from launcher.inproc import execute_inproc
-from launcher import scenarios
-from recordings import reader
+from beaconswarm.bus import cpu
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.launcher import scenarios
+from beaconswarm.recordings import reader
 s = scenarios.example("demo")
 try:
     execute_inproc(s, sys.argv[1])
@@ -62,7 +62,7 @@ def _numpy_first(tmp_path, **extra: str) -> dict:
 def dispatched() -> list[str]:
     """The targets numpy dispatches to on this machine with nothing pinned."""
     env = {k: v for k, v in os.environ.items() if k not in ("NPY_ENABLE_CPU_FEATURES", "NPY_DISABLE_CPU_FEATURES")}
-    done = subprocess.run([sys.executable, "-c", "import json, numpy; from bus import cpu; print(json.dumps(cpu.active()))"],
+    done = subprocess.run([sys.executable, "-c", "import json, numpy; from beaconswarm.bus import cpu; print(json.dumps(cpu.active()))"],
                           env=env, capture_output=True, text=True, timeout=60)
     on = json.loads(done.stdout)
     if not on:

@@ -8,9 +8,9 @@ import threading
 
 import numpy as np
 
-from bus import channel, keys, lockstep
-from bus.channel import Link
-from bus.messages import PositionRequest, Radio
+from beaconswarm.bus import channel, keys, lockstep
+from beaconswarm.bus.channel import Link
+from beaconswarm.bus.messages import PositionRequest, Radio
 
 
 def radio(src, seq, dst="*", tick=0):
@@ -22,7 +22,7 @@ def decide(src, dst, seq, link):
 
 
 def test_stable_hash_is_the_same_in_another_interpreter():
-    code = "from bus.lockstep import stable_hash; print(stable_hash('robot-7'))"
+    code = "from beaconswarm.bus.lockstep import stable_hash; print(stable_hash('robot-7'))"
     outs = {
         subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={"PYTHONHASHSEED": str(h)}, check=True).stdout
         for h in (1, 2)

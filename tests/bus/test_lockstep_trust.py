@@ -3,8 +3,8 @@ different reading for one tick. Counted with the malformed messages; the first r
 
 from __future__ import annotations
 
-from bus import codec, keys, lockstep
-from bus.messages import PositionRequest, Radio, Sense
+from beaconswarm.bus import codec, keys, lockstep
+from beaconswarm.bus.messages import PositionRequest, Radio, Sense
 
 RUN = "trust"
 

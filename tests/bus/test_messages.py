@@ -5,8 +5,8 @@ import json
 import msgspec
 import pytest
 
-from bus import codec, keys, messages
-from bus.channel import Link
+from beaconswarm.bus import codec, keys, messages
+from beaconswarm.bus.channel import Link
 
 
 def samples():

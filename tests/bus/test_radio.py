@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy import integrate, special, stats
 
-from bus import radio
-from bus.radio import (
+from beaconswarm.bus import radio
+from beaconswarm.bus.radio import (
     SenderQueue,
     ber_bpsk,
     collision_probability,
@@ -578,8 +578,8 @@ def test_energy_by_hand_and_consistent_with_the_coverage_model():
     assert rx_energy(1000) == pytest.approx(1000 * radio.ETA)
     assert tx_energy(np.array([1, 2]), np.array([[0.0], [10.0]])).shape == (2, 2)
     # bus/ cannot import agents.coverage (layering), so the constants are restated: they must agree
-    from agents.coverage.communication import receive_energy, transmit_energy
-    from agents.coverage.params import RadioEnergyParams
+    from beaconswarm.agents.coverage.communication import receive_energy, transmit_energy
+    from beaconswarm.agents.coverage.params import RadioEnergyParams
 
     params = RadioEnergyParams()
     assert (radio.GAMMA, radio.BETA, radio.ETA) == (params.gamma, params.beta, params.eta)

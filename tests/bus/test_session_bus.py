@@ -6,14 +6,14 @@ import signal
 import subprocess
 import sys
 
-from bus import keys, session
-from bus.messages import Stats
+from beaconswarm.bus import keys, session
+from beaconswarm.bus.messages import Stats
 
 
 PUBLISHER = """
 import sys
-from bus import keys, session
-from bus.messages import Stats
+from beaconswarm.bus import keys, session
+from beaconswarm.bus.messages import Stats
 with session.client(sys.argv[1]) as zs:
     bus = session.Bus(zs, "t", "pub")
     for i in range(int(sys.argv[2])):
@@ -23,7 +23,7 @@ with session.client(sys.argv[1]) as zs:
 
 SLEEPER = """
 import sys, time
-from bus import session
+from beaconswarm.bus import session
 with session.client(sys.argv[1]) as zs:
     bus = session.Bus(zs, "t", "sleeper")
     bus.declare_alive()

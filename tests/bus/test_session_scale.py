@@ -3,8 +3,8 @@
 import contextlib
 import queue
 
-from bus import keys, session
-from bus.messages import Stats
+from beaconswarm.bus import keys, session
+from beaconswarm.bus.messages import Stats
 
 #: Past the 351 sessions after which a router with shared memory on refuses every handshake.
 CLIENTS = 400
@@ -66,11 +66,12 @@ def test_two_linked_routers_carry_messages_and_liveliness_between_their_clients(
 
 
 def test_a_run_spread_over_three_routers_records_the_same_digest_as_one_router(tmp_path):
-    from launcher import bench_swarm, runner
-    from recordings import inspect
-    from recordings.digest import digest
+    from beaconswarm.launcher import runner
+    from beaconswarm.launcher.scenarios import sized
+    from beaconswarm.recordings import inspect
+    from beaconswarm.recordings.digest import digest
 
-    s = bench_swarm.swarm_scenario(12, 1.0)
+    s = sized.swarm_scenario(12, 1.0)
     results, digests = [], []
     for n in (1, 3):
         out = tmp_path / f"routers{n}.mcap"

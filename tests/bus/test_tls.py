@@ -10,7 +10,7 @@ import pytest
 from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID
 
-from bus import session, tls
+from beaconswarm.bus import session, tls
 
 
 def test_a_routers_certificate_names_its_addresses_and_is_signed_by_the_runs_authority():

@@ -93,7 +93,7 @@ def wait_no_processes(sid: int, timeout: float = 10.0) -> list[int]:
 def start_swarm(*argv: str, cwd: Path | None = None) -> subprocess.Popen:
     """Start ``swarm ARGV...`` in a new session (its pid is the session id)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "launcher.cli", *argv],
+        [sys.executable, "-m", "beaconswarm.launcher.cli", *argv],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from agents import scenario as scn
-from agents.scenario import coverage as cov
-from recordings import inspect, reader
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario import coverage as cov
+from beaconswarm.recordings import inspect, reader
 
 FOUR = """
 name = "four_over_bus"

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import pytest
 
-from launcher import testing
-from recordings import digest, reader
+from beaconswarm.launcher import testing
+from beaconswarm.recordings import digest, reader
 
 #: Shortened where a whole run takes long: deploy's first 6 s still grow 31 beacons by consensus.
 SCENARIOS = {"demo": None, "lossy": None, "hall": None, "deploy": 6.0, "coverage": 10.0}
@@ -48,10 +48,10 @@ per_contender = 0.2
 #: Run in each level's interpreter: its kernels, a kernel fingerprint, every scenario's digest.
 PROBE = r"""
 import hashlib, json, sys
-import launcher.testing as testing          # the project first: the pin reaches numpy
+import beaconswarm.launcher.testing as testing          # the project first: the pin reaches numpy
 import numpy as np
-from bus import cpu
-from recordings import digest
+from beaconswarm.bus import cpu
+from beaconswarm.recordings import digest
 
 def fingerprint():
     x = np.linspace(-7.0, 7.0, 20011); y = np.cos(3.0 * x) + 1.3
@@ -87,7 +87,7 @@ def _probe(disable: list[str], spec: dict, native: bool = False) -> dict:
 
 def machine_levels() -> list[list[str]]:
     """The dispatch levels this machine offers, top first, each as the targets it disables."""
-    done = subprocess.run([sys.executable, "-c", "import json; from bus import cpu; print(json.dumps(cpu.active()))"],
+    done = subprocess.run([sys.executable, "-c", "import json; from beaconswarm.bus import cpu; print(json.dumps(cpu.active()))"],
                           env=_env([], native=True), capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     active = json.loads(done.stdout)
@@ -120,7 +120,7 @@ def levels(tmp_path_factory) -> dict[str, dict]:
 
 def _radio_scenario(base: Path) -> Path:
     """demo with the radio models on (the demo's radio table gains propagation, capacity, jitter, collisions)."""
-    from agents.scenario.canonical import to_toml_bytes
+    from beaconswarm.agents.scenario.canonical import to_toml_bytes
 
     text = to_toml_bytes(testing.resolve("demo")).decode()
     path = base / "demo_radio.toml"
@@ -171,7 +171,7 @@ def test_swarm_verify_under_one_level_of_a_recording_made_under_another(levels):
     recording = levels[made]["dir"] / "faults.mcap"
     assert reader.metadata(recording)["run"]["version.numpy.kernels"].startswith("baseline ")
     disable = [] if checked == "native" else checked.removeprefix("-").split("-")
-    done = subprocess.run([sys.executable, "-m", "launcher.cli", "verify", str(recording)], env=_env(disable),
+    done = subprocess.run([sys.executable, "-m", "beaconswarm.launcher.cli", "verify", str(recording)], env=_env(disable),
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "identical" in done.stdout

@@ -6,9 +6,11 @@ import signal
 import threading
 import time
 
-from launcher import bench_floor, bench_swarm, runner
-from agents import scenario as scn
-from recordings import reader
+from beaconswarm.launcher import runner
+from beaconswarm.launcher.lab.bench import floor as bench_floor
+from beaconswarm.launcher.lab.bench import swarm as bench_swarm
+from beaconswarm.agents import scenario as scn
+from beaconswarm.recordings import reader
 
 
 def test_killed_robot_is_reported_recorded_and_the_run_completes(small_scenario, tmp_path, capfd):

@@ -3,9 +3,9 @@
 import re
 from pathlib import Path
 
-from agents import scenario as scn
-from launcher import scenarios
-from recordings import reader
+from beaconswarm.agents import scenario as scn
+from beaconswarm.launcher import scenarios
+from beaconswarm.recordings import reader
 
 
 def test_demo_runs_records_and_summarizes(swarm, tmp_path):
@@ -49,7 +49,7 @@ def test_demo_default_output_goes_to_out_folder(swarm, tmp_path):
 
 
 def test_demo_over_an_existing_router(swarm, tmp_path):
-    from bus import session
+    from beaconswarm.bus import session
 
     out = tmp_path / "connected.mcap"
     with session.router() as endpoint:

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from agents.deployment.growth import grow
-from launcher.bench_deployment import library_config
-from launcher.scenarios import example
-from recordings import inspect, reader
+from beaconswarm.agents.deployment.growth import grow
+from beaconswarm.launcher.lab.bench.deployment import library_config
+from beaconswarm.launcher.scenarios import example
+from beaconswarm.recordings import inspect, reader
 
 SCENARIO = Path(__file__).parents[2] / "launcher" / "scenarios" / "deploy.toml"
 HOG = "while True: pass"

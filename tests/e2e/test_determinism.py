@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-from recordings.digest import digest
+from beaconswarm.recordings.digest import digest
 
 HOG = "while True: pass"
 

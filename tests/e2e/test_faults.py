@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import re
 
-from launcher.inproc import execute_inproc
-from launcher.testing import resolve
-from recordings import inspect
-from recordings.view import RunView
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.launcher.testing import resolve
+from beaconswarm.recordings import inspect
+from beaconswarm.recordings.view import RunView
 
-import agents.scenario as scn
+import beaconswarm.agents.scenario as scn
 
 PROCESS_FAULTS = ["kill:b2@2", "restart:r1@3,down=0.5", "raise:r2@2", "hang:r1@1,wall=1.5", "slow:r1@4,duration=0.5,ms=30",
                   "corrupt@1,sender=b1,duration=2", "jam@4,center=[0.65,0.76],radius=0.1,duration=1"]
@@ -42,7 +42,7 @@ def test_process_faults_give_the_in_process_recording(swarm, tmp_path):
 
 
 def test_a_hang_past_the_stall_bound_is_a_stall(tmp_path):
-    from launcher import runner
+    from beaconswarm.launcher import runner
 
     s = scn.with_faults(scn.with_overrides(resolve("demo"), duration=3.0), ["hang:r2@1,wall=4"])
     result = runner.execute(s, tmp_path / "stall.mcap", stall_s=1.0)

@@ -17,10 +17,10 @@ import msgspec
 import numpy as np
 import zenoh
 
-from agents import scenario as scn
-from bus import keys, messages, session
-from launcher import runner
-from recordings import digest, reader
+from beaconswarm.agents import scenario as scn
+from beaconswarm.bus import keys, messages, session
+from beaconswarm.launcher import runner
+from beaconswarm.recordings import digest, reader
 
 N = 10_000
 ROBOTS = ("r1", "r2")

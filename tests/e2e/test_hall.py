@@ -7,8 +7,8 @@ from __future__ import annotations
 import msgspec
 import pytest
 
-from launcher import scenarios
-from launcher.testing import run
+from beaconswarm.launcher import scenarios
+from beaconswarm.launcher.testing import run
 
 
 def with_method(method: str):

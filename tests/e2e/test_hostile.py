@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from bus import codec, keys, messages, session
-from recordings import digest, reader
+from beaconswarm.bus import codec, keys, messages, session
+from beaconswarm.recordings import digest, reader
 
 
 def _observer_config(process, lines: list[str], timeout: float = 60.0) -> Path:
@@ -207,8 +207,8 @@ def test_a_dead_recorder_stops_the_run_with_a_nonzero_exit(swarm, small_scenario
 
 
 def test_an_agent_the_world_drops_as_stalled_fails_the_run(small_scenario, tmp_path):
-    from agents import scenario as scn
-    from launcher import runner
+    from beaconswarm.agents import scenario as scn
+    from beaconswarm.launcher import runner
 
     s = scn.with_overrides(scn.load(small_scenario), duration=8.0)
     timers: list[threading.Timer] = []

@@ -13,9 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from launcher import bench_swarm, netns, runner, scenarios
-from recordings import inspect, reader
-from recordings.digest import digest
+from beaconswarm.launcher import netns, runner, scenarios
+from beaconswarm.launcher.scenarios import sized
+from beaconswarm.recordings import inspect, reader
+from beaconswarm.recordings.digest import digest
 
 pytestmark = pytest.mark.netns
 
@@ -42,7 +43,7 @@ def _netns_inode(pid: int) -> int:
 
 
 SCENARIOS = {
-    "bench": lambda: bench_swarm.swarm_scenario(12, 1.0),
+    "bench": lambda: sized.swarm_scenario(12, 1.0),
     "demo": scenarios.demo,
     # beacons designed and deployed at run time: new processes, started on the hosts in turn
     "deploy": lambda: scenarios.example("deploy"),
@@ -79,7 +80,7 @@ def test_a_run_across_three_hosts_records_the_same_digest_as_on_one(tmp_path, be
 
 
 def test_a_host_cut_off_for_two_seconds_stalls_the_run_which_then_resumes_unchanged(tmp_path, bed):
-    s = bench_swarm.swarm_scenario(12, 30.0)
+    s = sized.swarm_scenario(12, 30.0)
     runner.execute(s, tmp_path / "one.mcap")
     ticks: list[int] = []
     cut: dict[str, int] = {}
@@ -106,7 +107,7 @@ def test_a_host_cut_off_for_two_seconds_stalls_the_run_which_then_resumes_unchan
 
 
 def test_a_host_that_vanishes_loses_its_agents_and_the_run_goes_on(tmp_path, bed):
-    s = bench_swarm.swarm_scenario(12, 6.0)
+    s = sized.swarm_scenario(12, 6.0)
     pids: dict[str, int] = {}
 
     def progress(tick: int, last: int) -> None:
@@ -140,7 +141,7 @@ def _peers(ns: str) -> set[str]:
 
 @pytest.mark.parametrize("topology, tls", [("line", False), ("mesh", False), ("line", True)])
 def test_the_routers_link_as_the_topology_says_and_the_digest_stays(tmp_path, bed, topology, tls):
-    s = bench_swarm.swarm_scenario(12, 3.0)
+    s = sized.swarm_scenario(12, 3.0)
     runner.execute(s, tmp_path / "one.mcap")
     seen: dict[int, set[str]] = {}
 

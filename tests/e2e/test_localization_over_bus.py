@@ -8,11 +8,11 @@ import collections
 
 import numpy as np
 
-from agents import localization as loc
-from agents.behaviours.path_follower import INITIAL_VARIANCE
-from bus.messages import PositionReply
-from agents import scenario as scn
-from recordings import reader
+from beaconswarm.agents import localization as loc
+from beaconswarm.agents.behaviours.path_follower import INITIAL_VARIANCE
+from beaconswarm.bus.messages import PositionReply
+from beaconswarm.agents import scenario as scn
+from beaconswarm.recordings import reader
 
 
 def offline_estimates(s, robot, senses, replies):

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from launcher import scenarios
-from recordings import reader
-from recordings.digest import digest
+from beaconswarm.launcher import scenarios
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.digest import digest
 
 TESTS = Path(__file__).parents[1]
 _spec = importlib.util.spec_from_file_location("_inproc_tests", TESTS / "launcher" / "test_inproc.py")

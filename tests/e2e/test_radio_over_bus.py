@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from bus import channel
-from agents import scenario as scn
-from recordings import reader
+from beaconswarm.bus import channel
+from beaconswarm.agents import scenario as scn
+from beaconswarm.recordings import reader
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ import signal
 import time
 from pathlib import Path
 
-from recordings import reader
+from beaconswarm.recordings import reader
 
 
 def wait_for(predicate, timeout=60.0):

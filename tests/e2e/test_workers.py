@@ -15,12 +15,13 @@ from pathlib import Path
 
 import pytest
 
-from agents import scenario as scn
-from bus import session
-from launcher import bench_swarm, netns, runner, scenarios
-from launcher.host import Mesh
-from recordings import inspect, reader
-from recordings.digest import digest
+from beaconswarm.agents import scenario as scn
+from beaconswarm.bus import session
+from beaconswarm.launcher import netns, runner, scenarios
+from beaconswarm.launcher.scenarios import sized
+from beaconswarm.launcher.host import Mesh
+from beaconswarm.recordings import inspect, reader
+from beaconswarm.recordings.digest import digest
 
 pytestmark = pytest.mark.netns
 
@@ -108,7 +109,7 @@ class _Census(threading.Thread):
 
 @pytest.mark.parametrize("name, topology, tls", [("bench", "star", False), ("deploy", "star", False), ("bench", "line", True)])
 def test_a_run_on_two_workers_records_the_same_digest_as_on_one_host(tmp_path, workers, name, topology, tls):
-    s = bench_swarm.swarm_scenario(12, 1.0) if name == "bench" else scenarios.example("deploy")
+    s = sized.swarm_scenario(12, 1.0) if name == "bench" else scenarios.example("deploy")
     one = runner.execute(s, tmp_path / "one.mcap")
     idle = {k: workers.pids(k) for k in (1, 2)}  # a worker and its forkserver
     census = _Census(workers)
@@ -136,7 +137,7 @@ def test_a_run_on_two_workers_records_the_same_digest_as_on_one_host(tmp_path, w
 
 
 def test_a_killed_worker_loses_exactly_its_agents_and_leaves_no_process(tmp_path, workers):
-    s = bench_swarm.swarm_scenario(12, 6.0)
+    s = sized.swarm_scenario(12, 6.0)
 
     def progress(tick: int, last: int) -> None:
         if tick == 10:
@@ -152,7 +153,7 @@ def test_a_killed_worker_loses_exactly_its_agents_and_leaves_no_process(tmp_path
 
 
 def test_a_launcher_killed_mid_run_leaves_nothing_running_on_the_workers(tmp_path, workers):
-    s = bench_swarm.swarm_scenario(12, 60.0)
+    s = sized.swarm_scenario(12, 60.0)
     path = tmp_path / "s.toml"
     path.write_bytes(scn.to_toml_bytes(s))
     idle = {k: workers.pids(k) for k in (1, 2)}

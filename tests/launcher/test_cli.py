@@ -10,15 +10,17 @@ from pathlib import Path
 
 import pytest
 
-import launcher.cli
-from launcher.cli import FIRST_COMMANDS, command_modules, main
+import beaconswarm.launcher.cli
+
+from beaconswarm import launcher
+from beaconswarm.launcher.cli import FIRST_COMMANDS, command_modules, main
 
 COMMANDS_DIR = Path(launcher.cli.__file__).parent / "commands"
 
 
 def swarm(*argv: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "launcher.cli", *argv], capture_output=True, text=True, timeout=60
+        [sys.executable, "-m", "beaconswarm.launcher.cli", *argv], capture_output=True, text=True, timeout=60
     )
 
 
@@ -36,10 +38,10 @@ def _defines_register(path: Path) -> bool:
 
 def test_commands_are_every_module_of_the_package_that_defines_register():
     found = command_modules()
-    in_folder = {f"launcher.commands.{p.stem}" for p in COMMANDS_DIR.glob("*.py")
+    in_folder = {f"beaconswarm.launcher.commands.{p.stem}" for p in COMMANDS_DIR.glob("*.py")
                  if not p.name.startswith("_") and _defines_register(p)}
     assert set(found) == in_folder
-    assert "launcher.commands.arguments" not in found  # no register: a helper, not a command
+    assert "beaconswarm.launcher.commands.arguments" not in found  # no register: a helper, not a command
     names = [m.rsplit(".", 1)[1] for m in found]
     assert names[: len(FIRST_COMMANDS)] == list(FIRST_COMMANDS)
     assert names[len(FIRST_COMMANDS):] == sorted(names[len(FIRST_COMMANDS):])
@@ -60,7 +62,7 @@ def _with_extra_modules(monkeypatch, extra: dict[str, types.ModuleType | Excepti
 
     def import_module(name, package=None):
         short = name.rsplit(".", 1)[-1]
-        if name.startswith("launcher.commands.") and short in extra:
+        if name.startswith("beaconswarm.launcher.commands.") and short in extra:
             if isinstance(extra[short], Exception):
                 raise extra[short]
             return extra[short]
@@ -75,14 +77,14 @@ def test_a_module_dropped_into_the_package_is_a_command(monkeypatch, capsys):
         sub = subparsers.add_parser("aaa_hello", help="say hello")
         sub.set_defaults(func=lambda args: print("hello from a dropped-in command") or 0)
 
-    dropped = types.ModuleType("launcher.commands.aaa_hello")
+    dropped = types.ModuleType("beaconswarm.launcher.commands.aaa_hello")
     dropped.register = register
-    helper = types.ModuleType("launcher.commands.aaa_helper")  # no register: skipped
+    helper = types.ModuleType("beaconswarm.launcher.commands.aaa_helper")  # no register: skipped
     _with_extra_modules(monkeypatch, {"aaa_hello": dropped, "aaa_helper": helper})
     found = command_modules()
-    assert "launcher.commands.aaa_hello" in found and "launcher.commands.aaa_helper" not in found
+    assert "beaconswarm.launcher.commands.aaa_hello" in found and "beaconswarm.launcher.commands.aaa_helper" not in found
     # after the fixed ones, alphabetically
-    assert found.index("launcher.commands.aaa_hello") == len(FIRST_COMMANDS)
+    assert found.index("beaconswarm.launcher.commands.aaa_hello") == len(FIRST_COMMANDS)
     assert main(["aaa_hello"]) == 0
     assert "hello from a dropped-in command" in capsys.readouterr().out
 
@@ -94,9 +96,9 @@ def test_a_command_module_that_fails_to_import_is_not_skipped(monkeypatch):
 
 
 def test_help_imports_nothing_heavy():
-    code = ("import sys, launcher.cli\n"
-            "launcher.cli.build_parser()\n"
-            "heavy = [m for m in ('numpy', 'scipy', 'zenoh', 'mcap', 'matplotlib', 'msgspec', 'agents', 'recordings') "
+    code = ("import sys\nimport beaconswarm.launcher.cli\n"
+            "beaconswarm.launcher.cli.build_parser()\n"
+            "heavy = [m for m in ('numpy', 'scipy', 'zenoh', 'mcap', 'matplotlib', 'msgspec', 'beaconswarm.agents', 'beaconswarm.recordings') "
             "if m in sys.modules]\n"
             "print(','.join(heavy))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
@@ -137,13 +139,39 @@ def test_version_falls_back_to_pyproject(monkeypatch):
         (["demo", "--live", "70000"], "--live"),
         (["demo", "--live", "--inproc"], "--live: the live view listens on Zenoh"),
         (["demo", "--out", "x.mcap", "--foxglove", "x.mcap"], "--foxglove: x.mcap is the recording itself"),
+        # a lab entry's own options, parsed by its own parser (launcher.lab: one module per entry)
+        (["bench", "floor", "--agents", "0"], "swarm bench floor: error: argument --agents"),
+        (["bench", "swarm", "--topology", "ring"], "--topology"),
+        (["bench", "replay", "--agents", "5"], "unrecognized arguments: --agents 5"),
+        (["experiment", "thesis", "--runs", "3"], "unrecognized arguments: --runs 3"),
+        (["experiment", "deployment", "--out"], "--out: expected one argument"),
     ],
 )
-def test_bad_arguments_exit_2_without_traceback(argv, needle):
-    result = swarm(*argv)
-    assert result.returncode == 2
-    assert needle in result.stderr
-    assert "Traceback" not in result.stderr
+def test_bad_arguments_exit_2_without_traceback(argv, needle, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's refusals
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2
+    assert needle in err
+    assert "Traceback" not in err
+
+
+def test_a_lab_entry_lists_its_own_options_and_the_lab_lists_its_entries(capsys):
+    from beaconswarm.launcher.lab import bench, experiments
+
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "floor", "--help"])
+    out = capsys.readouterr().out
+    assert exc.value.code == 0 and "swarm bench floor" in out and "--active" in out and "--json" in out
+    with pytest.raises(SystemExit):
+        main(["bench", "--help"])
+    out = capsys.readouterr().out
+    assert all(name in out for name in bench.names())
+    assert set(bench.names()) >= {"localization", "deployment", "coverage", "swarm", "floor", "replay", "sweep", "kernels"}
+    assert not any(name.startswith("_") for name in bench.names())  # parts of an entry are not entries
+    assert experiments.names() == ["coverage", "deployment", "localization", "thesis"]
 
 
 def test_a_live_port_in_use_is_refused_before_anything_starts(capsys):
@@ -170,9 +198,11 @@ def test_user_error_in_handler_is_exit_2(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    import agents.scenario
-    import launcher.inproc
-    import launcher.scenarios
+    import beaconswarm.agents.scenario
+    from beaconswarm import agents
+    import beaconswarm.launcher.inproc
+    from beaconswarm import launcher
+    import beaconswarm.launcher.scenarios
 
     path = tmp_path_factory.mktemp("rec") / "r.mcap"
     launcher.inproc.execute_inproc(agents.scenario.with_overrides(launcher.scenarios.demo(), duration=1.0), path)
@@ -180,8 +210,10 @@ def recording(tmp_path_factory):
 
 
 def test_inspect_scenario_prints_the_attached_toml(recording, capsys):
-    import agents.scenario
-    import launcher.scenarios
+    import beaconswarm.agents.scenario
+    from beaconswarm import agents
+    import beaconswarm.launcher.scenarios
+    from beaconswarm import launcher
 
     assert main(["inspect", "--scenario", str(recording)]) == 0
     out = capsys.readouterr().out

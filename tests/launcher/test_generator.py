@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-import agents.scenario as scn
-from agents import polygon
-from launcher import generator
-from launcher.cli import main
-from launcher.errors import UsageError
-from launcher.testing import run as run_scenario
-from recordings import inspect
+import beaconswarm.agents.scenario as scn
+from beaconswarm.agents import polygon
+from beaconswarm.launcher import generator
+from beaconswarm.launcher.cli import main
+from beaconswarm.launcher.errors import UsageError
+from beaconswarm.launcher.testing import run as run_scenario
+from beaconswarm.recordings import inspect
 
 SWARM = Path(sys.executable).with_name("swarm")
 #: A room with a pillar (JSON) and a T-shaped hall (TOML, no obstacles): the mission files.

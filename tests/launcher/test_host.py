@@ -14,14 +14,15 @@ from pathlib import Path
 
 import pytest
 
-from agents import scenario as scn
-from bus import codec, keys, session
-from bus.messages import Capacity, Release, StartAgents
-from launcher import bench_swarm, runner
-from launcher.faults import parented
-from launcher.host import Mesh, MeshError
-from recordings import reader
-from recordings.digest import digest
+from beaconswarm.agents import scenario as scn
+from beaconswarm.bus import codec, keys, session
+from beaconswarm.bus.messages import Capacity, Release, StartAgents
+from beaconswarm.launcher import runner
+from beaconswarm.launcher.scenarios import sized
+from beaconswarm.launcher.faults import parented
+from beaconswarm.launcher.host import Mesh, MeshError
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.digest import digest
 
 SWARM = str(Path(sys.executable).with_name("swarm"))
 
@@ -53,7 +54,7 @@ def test_agent_i_runs_on_host_i_mod_n_and_the_agents_a_process_fault_signals_on_
     ids = [f"b{i}" for i in range(7)]
     assert runner.placement(ids, 3) == {a: i % 3 for i, a in enumerate(ids)}
     assert runner.placement(ids, 3, {"b4", "b5"}) == {**{a: i % 3 for i, a in enumerate(ids)}, "b4": 0, "b5": 0}
-    s = scn.with_faults(bench_swarm.swarm_scenario(12, 2.0), ["kill:b1@0.5", "hang:b2@0.5,wall=0.1", "blind:r1@0.5,duration=1"])
+    s = scn.with_faults(sized.swarm_scenario(12, 2.0), ["kill:b1@0.5", "hang:b2@0.5,wall=0.1", "blind:r1@0.5,duration=1"])
     assert parented(s) == {"b1", "b2"}  # blind acts on the agent's senses, not its process
 
 
@@ -95,7 +96,7 @@ def test_a_worker_says_what_it_offers_and_refuses_a_bad_request_yet_lives_on(wor
 
 def test_a_run_on_a_worker_records_the_same_digest_and_keeps_fault_targets_at_home(tmp_path, worker):
     mesh, _ = worker
-    s = scn.with_faults(bench_swarm.swarm_scenario(12, 2.0), ["kill:b1@0.5"])
+    s = scn.with_faults(sized.swarm_scenario(12, 2.0), ["kill:b1@0.5"])
     home = runner.execute(s, tmp_path / "home.mcap")
     away = runner.execute(s, tmp_path / "away.mcap", mesh=mesh, workers="auto")
     assert home.stopped == away.stopped == "completed" and away.faulted == home.faulted == [("b1", "kill fault at tick 5")]
@@ -109,7 +110,7 @@ def test_a_run_on_a_worker_records_the_same_digest_and_keeps_fault_targets_at_ho
 def test_the_cli_refuses_too_few_workers_and_half_a_mesh_request(tmp_path, worker):
     mesh, _ = worker
     path = tmp_path / "s.toml"
-    path.write_bytes(scn.to_toml_bytes(bench_swarm.swarm_scenario(4, 0.5)))
+    path.write_bytes(scn.to_toml_bytes(sized.swarm_scenario(4, 0.5)))
     few = swarm("run", str(path), "--out", str(tmp_path / "r.mcap"), "--hosts", "2", "--mesh", mesh)
     assert few.returncode == 2 and "--hosts 2: 1 workers on the mesh" in few.stderr and "solo" in few.stderr
     assert not (tmp_path / "r.mcap").exists()

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from agents import scenario as sc
-from launcher.inproc import execute_inproc
-from recordings import inspect, reader
-from recordings.digest import digest
+from beaconswarm.agents import scenario as sc
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings import inspect, reader
+from beaconswarm.recordings.digest import digest
 
 PLUGIN = Path(__file__).parents[1] / "plugins" / "ping_pong.py"
 
@@ -110,7 +110,7 @@ def test_same_scenario_and_seed_give_the_same_digest_in_process(tmp_path, record
 
 
 def test_spawned_beacon_joins_at_the_next_tick_where_the_robot_really_is(tmp_path):
-    from launcher import scenarios
+    from beaconswarm.launcher import scenarios
 
     s = scenarios.example("drop")
     result = execute_inproc(s, tmp_path / "drop.mcap")

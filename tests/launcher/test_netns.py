@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from launcher import netns
-from launcher.cli import main
+from beaconswarm.launcher import netns
+from beaconswarm.launcher.cli import main
 
 
 def test_a_test_bed_needs_a_host_and_only_other_hosts_have_a_cable():
@@ -32,9 +32,10 @@ def test_entering_a_namespace_that_does_not_exist_names_it():
 
 
 def test_a_run_across_hosts_is_refused_before_anything_starts_unless_host_0_is_the_launchers(tmp_path):
-    from launcher import bench_swarm, runner
+    from beaconswarm.launcher import runner
+    from beaconswarm.launcher.scenarios import sized
 
-    s = bench_swarm.swarm_scenario(4, 1.0)
+    s = sized.swarm_scenario(4, 1.0)
     elsewhere = [netns.Host("host0", "swarm-x-h0", "10.1.2.1")]
     with pytest.raises(ValueError, match="hosts: a run across hosts needs"):
         runner.execute(s, tmp_path / "x.mcap", hosts=elsewhere)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 
-from launcher.progress import TickProgress
+from beaconswarm.launcher.progress import TickProgress
 
 
 class Terminal(io.StringIO):

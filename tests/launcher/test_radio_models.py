@@ -16,11 +16,11 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents import scenario as sc
-from bus import channel, keys, messages, radio
-from launcher import testing
-from recordings import inspect, reader
-from recordings.digest import digest
+from beaconswarm.agents import scenario as sc
+from beaconswarm.bus import channel, keys, messages, radio
+from beaconswarm.launcher import testing
+from beaconswarm.recordings import inspect, reader
+from beaconswarm.recordings.digest import digest
 
 PLUGIN = Path(__file__).parents[1] / "plugins" / "chirp.py"
 

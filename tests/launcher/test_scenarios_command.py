@@ -4,9 +4,11 @@ from pathlib import Path
 
 import pytest
 
-import launcher.scenarios
-from agents.scenario import loads
-from launcher.cli import main
+import beaconswarm.launcher.scenarios
+
+from beaconswarm import launcher
+from beaconswarm.agents.scenario import loads
+from beaconswarm.launcher.cli import main
 
 SHIPPED = sorted(p.stem for p in Path(launcher.scenarios.__file__).parent.glob("*.toml"))
 

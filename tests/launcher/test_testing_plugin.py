@@ -8,12 +8,13 @@ import sys
 
 import pytest
 
-import agents.scenario as scn
-import launcher.testing
-from launcher import scenarios
-from launcher.commands.scenarios import source
-from launcher.errors import UsageError
-from recordings.view import RunView
+import beaconswarm.agents.scenario as scn
+import beaconswarm.launcher.testing
+from beaconswarm import launcher
+from beaconswarm.launcher import scenarios
+from beaconswarm.launcher.commands.scenarios import source
+from beaconswarm.launcher.errors import UsageError
+from beaconswarm.recordings.view import RunView
 
 pytest_plugins = ["pytester"]
 
@@ -32,13 +33,15 @@ def test_the_demo_robots_stay_localized(swarm):
 
 def test_the_plugin_is_installed_as_an_entry_point(request):
     [entry] = [e for e in importlib.metadata.entry_points(group="pytest11") if e.name == "beaconswarm"]
-    assert entry.value == "launcher.testing"
+    assert entry.value == "beaconswarm.launcher.testing"
     assert request.config.pluginmanager.get_plugin("beaconswarm") is launcher.testing
 
 
 def test_importing_the_plugin_imports_nothing_heavy():
-    heavy = ("numpy", "zenoh", "mcap", "msgspec", "scipy", "agents", "bus", "recordings")
-    code = f"import sys, launcher.testing; print([m for m in {heavy!r} if m in sys.modules])"
+    # bus.cpu (the numpy pin, stdlib only) is the one module below the launcher it takes
+    heavy = ("numpy", "zenoh", "mcap", "msgspec", "scipy", "beaconswarm.agents", "beaconswarm.recordings")
+    code = (f"import sys, beaconswarm.launcher.testing; print([m for m in sys.modules if m.startswith({heavy!r}) "
+            "or m.startswith('beaconswarm.bus.') and m != 'beaconswarm.bus.cpu'])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 

@@ -9,15 +9,15 @@ from pathlib import Path
 
 import pytest
 
-from agents import scenario as scn
-from agents.scenario.canonical import SCENARIO_ATTACHMENT
-from launcher import scenarios
-from launcher.commands import verify as verify_command
-from launcher.errors import UsageError
-from launcher.inproc import execute_inproc
-from launcher.verify import verify
-from recordings import reader
-from recordings.writer import RecordingWriter
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.scenario.canonical import SCENARIO_ATTACHMENT
+from beaconswarm.launcher import scenarios
+from beaconswarm.launcher.commands import verify as verify_command
+from beaconswarm.launcher.errors import UsageError
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.launcher.verify import verify
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.writer import RecordingWriter
 
 
 @pytest.fixture(scope="module")

@@ -6,12 +6,12 @@ import multiprocessing.forkserver
 import subprocess
 import sys
 
-from launcher import supervisor
+from beaconswarm.launcher import supervisor
 
 
 def test_importing_it_discovers_the_behaviours_builds_the_decoders_and_freezes_the_heap():
     probe = (
-        "import gc; import launcher.warm; from agents import behaviours; from bus import messages;"
+        "import gc; import beaconswarm.launcher.warm; from beaconswarm.agents import behaviours; from beaconswarm.bus import messages;"
         "print(gc.get_freeze_count() > 10000, behaviours._discovered, messages.body_decoder.cache_info().currsize)"
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.split()

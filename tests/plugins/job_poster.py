@@ -13,11 +13,11 @@ from typing import Any
 
 import msgspec
 
-from agents import behaviours
-from agents.behaviours.position_server import BeaconBehaviour
-from agents.deployment import auction
-from bus import lockstep
-from bus.messages import PositionReply, PositionRequest
+from beaconswarm.agents import behaviours
+from beaconswarm.agents.behaviours.position_server import BeaconBehaviour
+from beaconswarm.agents.deployment import auction
+from beaconswarm.bus import lockstep
+from beaconswarm.bus.messages import PositionReply, PositionRequest
 
 
 def _default_spec() -> dict[str, Any]:

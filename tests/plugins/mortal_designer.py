@@ -6,11 +6,11 @@ doing — an agreement, a claim — as a crashed beacon would.
 
 from __future__ import annotations
 
-from agents import behaviours
-from agents.behaviours.designer import DesignerBehaviour
-from agents.deployment import auction
-from agents.deployment import messages as dm
-from bus.messages import PositionReply, PositionRequest
+from beaconswarm.agents import behaviours
+from beaconswarm.agents.behaviours.designer import DesignerBehaviour
+from beaconswarm.agents.deployment import auction
+from beaconswarm.agents.deployment import messages as dm
+from beaconswarm.bus.messages import PositionReply, PositionRequest
 
 
 class MortalDesigner(behaviours.NoParams, tag_field="kind", tag="mortal_designer"):

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import msgspec
 
-from agents import behaviours
-from bus import lockstep
+from beaconswarm.agents import behaviours
+from beaconswarm.bus import lockstep
 
 
 class Ping(msgspec.Struct, frozen=True, tag="toy_ping"):

@@ -15,16 +15,16 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents import behaviours
-from agents import scenario as scn
-from agents.coverage.objective import coverage_objective
-from agents.coverage.sensing import joint_range_coverage
-from agents.scenario.coverage import setup
-from bus import keys, messages
-from recordings.coverage import section
-from recordings.digest import digest
-from recordings.inspect import format_summary, summarize
-from recordings.writer import RecordingWriter
+from beaconswarm.agents import behaviours
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.coverage.objective import coverage_objective
+from beaconswarm.agents.coverage.sensing import joint_range_coverage
+from beaconswarm.agents.scenario.coverage import setup
+from beaconswarm.bus import keys, messages
+from beaconswarm.recordings.coverage import section
+from beaconswarm.recordings.digest import digest
+from beaconswarm.recordings.inspect import format_summary, summarize
+from beaconswarm.recordings.writer import RecordingWriter
 
 # the synthetic-message encoder of the inspect tests, this folder's sibling module
 _spec = importlib.util.spec_from_file_location("_inspect_tests", Path(__file__).with_name("test_inspect.py"))

@@ -15,16 +15,16 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents import polygon
-from agents.deployment.design import design_candidate
-from agents.deployment.params import VARIANCE_CAP
-from agents.deployment.quality import point_variance
-from bus import codec, keys, messages
-from agents.deployment.consensus import agreed_value
-from recordings.deployment import section
-from recordings.digest import digest
-from recordings.inspect import format_summary, summarize
-from recordings.writer import RecordingWriter
+from beaconswarm.agents import polygon
+from beaconswarm.agents.deployment.design import design_candidate
+from beaconswarm.agents.deployment.params import VARIANCE_CAP
+from beaconswarm.agents.deployment.quality import point_variance
+from beaconswarm.bus import codec, keys, messages
+from beaconswarm.agents.deployment.consensus import agreed_value
+from beaconswarm.recordings.deployment import section
+from beaconswarm.recordings.digest import digest
+from beaconswarm.recordings.inspect import format_summary, summarize
+from beaconswarm.recordings.writer import RecordingWriter
 
 # the synthetic-message encoder of the inspect tests, this folder's sibling module
 _spec = importlib.util.spec_from_file_location("_inspect_tests", Path(__file__).with_name("test_inspect.py"))

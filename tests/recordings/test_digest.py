@@ -3,9 +3,9 @@
 import json
 import random
 
-from bus import codec, keys, messages
-from recordings.digest import digest, digest_of
-from recordings.writer import RecordingWriter
+from beaconswarm.bus import codec, keys, messages
+from beaconswarm.recordings.digest import digest, digest_of
+from beaconswarm.recordings.writer import RecordingWriter
 
 
 def _content(run: str = "demo-s1", pid: int = 100, x: float = 1.5) -> list[tuple[str, int, bytes]]:

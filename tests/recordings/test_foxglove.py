@@ -11,15 +11,15 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-import agents.scenario as scn
-from bus import codec, keys, messages
-from launcher import scenarios
-from launcher.commands import export as export_command
-from launcher.errors import UsageError
-from launcher.inproc import execute_inproc
-from recordings import foxglove, reader
-from recordings.digest import digest
-from recordings.writer import RecordingWriter
+import beaconswarm.agents.scenario as scn
+from beaconswarm.bus import codec, keys, messages
+from beaconswarm.launcher import scenarios
+from beaconswarm.launcher.commands import export as export_command
+from beaconswarm.launcher.errors import UsageError
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings import foxglove, reader
+from beaconswarm.recordings.digest import digest
+from beaconswarm.recordings.writer import RecordingWriter
 
 jsonschema = pytest.importorskip("jsonschema")
 
@@ -211,7 +211,7 @@ def test_the_command_writes_the_export(demo, tmp_path, capsys):
 
 
 def test_a_run_with_foxglove_writes_the_copy_beside_an_unchanged_recording(demo, tmp_path, capsys):
-    from launcher import cli
+    from beaconswarm.launcher import cli
 
     out, copy = tmp_path / "run.mcap", tmp_path / "run.foxglove.mcap"
     assert cli.main(["demo", "--inproc", "--duration", "2", "--out", str(out), "--foxglove", str(copy)]) == 0

@@ -7,11 +7,11 @@ import typing
 import msgspec
 import pytest
 
-from bus import codec, keys, messages
-from launcher.cli import main as swarm
-from recordings.digest import digest
-from recordings.inspect import summarize
-from recordings.writer import RecordingWriter
+from beaconswarm.bus import codec, keys, messages
+from beaconswarm.launcher.cli import main as swarm
+from beaconswarm.recordings.digest import digest
+from beaconswarm.recordings.inspect import summarize
+from beaconswarm.recordings.writer import RecordingWriter
 
 RUN = "demo-s1"
 S = 100_000_000  # one tick of 0.1 s in ns
@@ -142,7 +142,8 @@ def test_summarize_refuses_bad_files_naming_them(tmp_path, name, content):
 
 
 def test_cli_os_errors_exit_2_naming_the_file(tmp_path, capsys, monkeypatch):
-    import recordings.inspect
+    import beaconswarm.recordings.inspect
+    from beaconswarm import recordings
 
     def denied(path):
         raise PermissionError(13, "Permission denied")  # as root, chmod 0 would not stop the read

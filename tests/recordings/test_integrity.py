@@ -25,14 +25,16 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, DataEnd, Footer, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-import launcher.inproc
-from agents import scenario as sc
-from launcher.cli import main as swarm
-from recordings import reader
-from recordings.errors import CorruptRecording, RecordingError
-from recordings.check import check
-from recordings.recover import recover
-from recordings.writer import RecordingWriter
+import beaconswarm.launcher.inproc
+
+from beaconswarm import launcher
+from beaconswarm.agents import scenario as sc
+from beaconswarm.launcher.cli import main as swarm
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.errors import CorruptRecording, RecordingError
+from beaconswarm.recordings.check import check
+from beaconswarm.recordings.recover import recover
+from beaconswarm.recordings.writer import RecordingWriter
 
 SCENARIO = """
 name = "integrity"

@@ -17,14 +17,14 @@ from pathlib import Path
 
 import pytest
 
-import agents.scenario as scn
-from bus import session
-from launcher import scenarios
-from launcher.inproc import execute_inproc
-from recordings import foxglove, reader
-from recordings.digest import digest
-from recordings.live import FIXED_TOPICS, LiveView
-from recordings.replay import Player, recorded_run, select
+import beaconswarm.agents.scenario as scn
+from beaconswarm.bus import session
+from beaconswarm.launcher import scenarios
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings import foxglove, reader
+from beaconswarm.recordings.digest import digest
+from beaconswarm.recordings.live import FIXED_TOPICS, LiveView
+from beaconswarm.recordings.replay import Player, recorded_run, select
 
 websockets_sync = pytest.importorskip("websockets.sync.client")
 jsonschema = pytest.importorskip("jsonschema")
@@ -141,7 +141,7 @@ def test_a_replayed_recording_is_served_scene_by_scene(recording, tmp_path):
 
 
 def test_a_live_run_has_the_digest_of_the_same_run_without_it(tmp_path):
-    from launcher import runner
+    from beaconswarm.launcher import runner
 
     s = scn.with_overrides(scenarios.demo(), duration=1.0)
     port = session.free_port()

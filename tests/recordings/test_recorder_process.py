@@ -12,10 +12,10 @@ import time
 
 import pytest
 
-from bus import codec, keys, messages, session as bus_session
-from recordings import loopback, reader
-from recordings.recorder import FLUSH_S, record
-from recordings.recover import recover
+from beaconswarm.bus import codec, keys, messages, session as bus_session
+from beaconswarm.recordings import loopback, reader
+from beaconswarm.recordings.recorder import FLUSH_S, record
+from beaconswarm.recordings.recover import recover
 
 RUN = "rec-test"
 CTX = loopback.context()

@@ -1,9 +1,9 @@
 """The recorder's bookkeeping without Zenoh: stop protocol and what a payload's time becomes."""
 
-from bus import codec, keys, messages
-from recordings import reader
-from recordings.recorder import Completeness, Sink
-from recordings.writer import RecordingWriter
+from beaconswarm.bus import codec, keys, messages
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.recorder import Completeness, Sink
+from beaconswarm.recordings.writer import RecordingWriter
 
 RUN = "r1"
 

@@ -6,9 +6,9 @@ import pytest
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
-from bus import codec, keys, messages
-from recordings import reader
-from recordings.writer import GENERIC_SCHEMA, RecordingWriter
+from beaconswarm.bus import codec, keys, messages
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.writer import GENERIC_SCHEMA, RecordingWriter
 
 
 def _radio(seq: int) -> bytes:

@@ -3,11 +3,11 @@
 import pytest
 from mcap.reader import make_reader
 
-from launcher.cli import main as swarm
-from recordings import reader
-from recordings.errors import RecordingError
-from recordings.recover import recover
-from recordings.writer import RecordingWriter
+from beaconswarm.launcher.cli import main as swarm
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.errors import RecordingError
+from beaconswarm.recordings.recover import recover
+from beaconswarm.recordings.writer import RecordingWriter
 
 N = 600
 

@@ -18,13 +18,13 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from agents import scenario as sc
-from bus import keys, session
-from launcher import cli, scenarios
-from launcher.inproc import execute_inproc
-from recordings import reader
-from recordings.reader import Record
-from recordings.replay import Player, ReplayClock, Status, select
+from beaconswarm.agents import scenario as sc
+from beaconswarm.bus import keys, session
+from beaconswarm.launcher import cli, scenarios
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.reader import Record
+from beaconswarm.recordings.replay import Player, ReplayClock, Status, select
 
 NS = 1_000_000_000
 
@@ -33,8 +33,8 @@ NS = 1_000_000_000
 def _replay_registered(monkeypatch):
     """A ``launcher.cli`` that still lists its command modules (no discovery) gets this one added."""
     modules = getattr(cli, "COMMAND_MODULES", None)
-    if modules is not None and "launcher.commands.replay" not in modules:
-        monkeypatch.setattr(cli, "COMMAND_MODULES", (*modules, "launcher.commands.replay"))
+    if modules is not None and "beaconswarm.launcher.commands.replay" not in modules:
+        monkeypatch.setattr(cli, "COMMAND_MODULES", (*modules, "beaconswarm.launcher.commands.replay"))
 
 
 def swarm(argv: list[str]) -> int:

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from agents import scenario as scn
-from launcher import scenarios
-from launcher.commands import report as report_command
-from launcher.inproc import execute_inproc
-from recordings.report import build
+from beaconswarm.agents import scenario as scn
+from beaconswarm.launcher import scenarios
+from beaconswarm.launcher.commands import report as report_command
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings.report import build
 
 
 def chromium() -> str:

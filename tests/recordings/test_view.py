@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-import agents.scenario as scn
-from bus import codec, keys, messages
-from launcher import scenarios
-from launcher.inproc import execute_inproc
-from recordings.digest import digest
-from recordings.errors import RecordingError
-from recordings.inspect import summarize
-from recordings.view import DELIVERED, ControlRecord, Decision, FaultRecord, RunView
-from recordings.writer import RecordingWriter
+import beaconswarm.agents.scenario as scn
+from beaconswarm.bus import codec, keys, messages
+from beaconswarm.launcher import scenarios
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings.digest import digest
+from beaconswarm.recordings.errors import RecordingError
+from beaconswarm.recordings.inspect import summarize
+from beaconswarm.recordings.view import DELIVERED, ControlRecord, Decision, FaultRecord, RunView
+from beaconswarm.recordings.writer import RecordingWriter
 
 S = 100_000_000  # one tick of 0.1 s in ns
 

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from agents import scenario as sc
-from agents.behaviours.deployer import Deployer
-from launcher.inproc import execute_inproc
-from recordings import reader
-from recordings.deployment import section
+from beaconswarm.agents import scenario as sc
+from beaconswarm.agents.behaviours.deployer import Deployer
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.deployment import section
 
 SCENARIO = Path(__file__).with_name("carried_small.toml")
 

@@ -15,13 +15,13 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents import scenario as scn
-from agents.coverage import params as P
-from agents.scenario import coverage as cov
-from bus import keys, messages
-from bus.codec import decoder
-from launcher.inproc import execute_inproc
-from recordings import inspect, reader
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.coverage import params as P
+from beaconswarm.agents.scenario import coverage as cov
+from beaconswarm.bus import keys, messages
+from beaconswarm.bus.codec import decoder
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings import inspect, reader
 
 SCENARIOS = Path(__file__).parents[3] / "launcher" / "scenarios"
 
@@ -252,7 +252,7 @@ def test_a_grid_density_file_is_sensed_and_travels_inside_the_recording(tmp_path
     end = np.asarray(recorded[("r3", scn.n_ticks(s))])
     assert 0.1 <= end[0] <= 0.3 and 0.7 <= end[1] <= 0.9
     # swarm verify runs it again from the recording alone (the file restored from it)
-    from launcher.verify import verify
+    from beaconswarm.launcher.verify import verify
 
     assert verify(path)["identical"]
 
@@ -290,10 +290,10 @@ velocity = [{speed}, 0.0]
 def test_a_robot_that_cannot_move_says_so_once_per_episode():
     """The world holds the robot (its pose never changes) while its step keeps commanding moves:
     after STALL_TICKS ticks it records ``stalled``, once, and again only after it moved."""
-    from agents.behaviours import coverage as behaviour
-    from agents.coverage.robot import sensing_margin
-    from agents.world import sensors
-    from bus.messages import Sense
+    from beaconswarm.agents.behaviours import coverage as behaviour
+    from beaconswarm.agents.coverage.robot import sensing_margin
+    from beaconswarm.agents.world import sensors
+    from beaconswarm.bus.messages import Sense
 
     s = scn.loads(FOUR.format(duration=10.0, strategy="F3"))
     st = cov.setup(s)

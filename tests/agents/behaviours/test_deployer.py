@@ -12,15 +12,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import scenario as scn
-from agents.behaviours.deployer import Deployer, DeployerBehaviour
-from agents.behaviours.path_follower import LOCALIZATION_EVENTS
-from agents.deployment.auction import Bid
-from agents.deployment.messages import Announce
-from bus.messages import Radio
-from launcher.inproc import execute_inproc
-from recordings import reader
-from recordings.digest import digest
+from beaconswarm.agents import scenario as scn
+from beaconswarm.agents.behaviours.deployer import Deployer, DeployerBehaviour
+from beaconswarm.agents.behaviours.path_follower import LOCALIZATION_EVENTS
+from beaconswarm.agents.deployment.auction import Bid
+from beaconswarm.agents.deployment.messages import Announce
+from beaconswarm.bus.messages import Radio
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.digest import digest
 
 PLUGINS = Path(__file__).parents[2] / "plugins"
 JOB = (0.7, 0.6)
@@ -169,8 +169,8 @@ def test_it_learns_beacons_from_the_designers_announcements():
 
 
 def test_a_failing_fix_is_skipped_and_counted(monkeypatch):
-    from agents.behaviours import deployer, path_follower
-    from bus.messages import Bearing, Sense
+    from beaconswarm.agents.behaviours import deployer, path_follower
+    from beaconswarm.bus.messages import Bearing, Sense
 
     def broken(*args, **kwargs):
         raise np.linalg.LinAlgError("singular")

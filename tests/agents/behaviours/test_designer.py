@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import scenario as sc
-from agents.deployment import params as P
-from launcher.inproc import execute_inproc
-from recordings import reader
-from recordings.deployment import section
+from beaconswarm.agents import scenario as sc
+from beaconswarm.agents.deployment import params as P
+from beaconswarm.launcher.inproc import execute_inproc
+from beaconswarm.recordings import reader
+from beaconswarm.recordings.deployment import section
 
 PLUGIN = Path(__file__).parents[2] / "plugins" / "mortal_designer.py"
 
@@ -198,7 +198,7 @@ def test_a_designer_that_dies_mid_agreement_leaves_no_half_agreed_beacon(tmp_pat
 
 
 def test_same_scenario_and_seed_give_the_same_recording(tmp_path):
-    from recordings.digest import digest
+    from beaconswarm.recordings.digest import digest
 
     paths = []
     for n in (1, 2):

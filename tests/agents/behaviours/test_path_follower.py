@@ -3,11 +3,11 @@
 import msgspec
 import numpy as np
 
-from agents import localization as loc
-from agents.behaviours.path_follower import REQUEST_RETRY_TICKS, RobotBehaviour
-from bus.messages import Bearing, PositionReply, PositionRequest, Radio, Sense
-from agents import paths
-from agents import scenario as scn
+from beaconswarm.agents import localization as loc
+from beaconswarm.agents.behaviours.path_follower import REQUEST_RETRY_TICKS, RobotBehaviour
+from beaconswarm.bus.messages import Bearing, PositionReply, PositionRequest, Radio, Sense
+from beaconswarm.agents import paths
+from beaconswarm.agents import scenario as scn
 
 BEACONS = {"b1": (0.65, 0.7598076211353316), "b2": (0.65, 0.2401923788646684), "b3": (0.2, 0.5)}
 

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from agents.behaviours.position_server import BeaconBehaviour
-from bus.messages import PositionReply, PositionRequest, Radio
-from agents import scenario as scn
+from beaconswarm.agents.behaviours.position_server import BeaconBehaviour
+from beaconswarm.bus.messages import PositionReply, PositionRequest, Radio
+from beaconswarm.agents import scenario as scn
 
 
 def request(src, wanted, seq=0):

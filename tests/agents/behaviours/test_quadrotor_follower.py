@@ -11,12 +11,12 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents import scenario as sc
-from agents.localization import quadrotor
-from agents.world import World
-from bus import keys, messages
-from launcher import testing
-from recordings import reader
+from beaconswarm.agents import scenario as sc
+from beaconswarm.agents.localization import quadrotor
+from beaconswarm.agents.world import World
+from beaconswarm.bus import keys, messages
+from beaconswarm.launcher import testing
+from beaconswarm.recordings import reader
 
 QUAD = """
 name = "quad"

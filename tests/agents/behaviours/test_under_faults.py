@@ -8,8 +8,8 @@ from __future__ import annotations
 import msgspec
 import numpy as np
 
-import agents.scenario as scn
-from launcher import scenarios
+import beaconswarm.agents.scenario as scn
+from beaconswarm.launcher import scenarios
 
 
 def after(rows: np.ndarray, t: float) -> np.ndarray:
@@ -46,7 +46,7 @@ def test_localization_continues_after_30_percent_of_the_beacons_are_killed(swarm
         error = after(view.error(robot), 4.0)
         assert len(error) > 0 and error[:, 1].max() < 0.1, (robot, error[:, 1].max())
     # fixes keep being fused after the kill, from the beacons left
-    from recordings import reader
+    from beaconswarm.recordings import reader
 
     fused = {r: 0 for r in view.robots}
     for d in reader.messages(view.path):

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.special import exp1
 
-from agents.coverage import params as P
-from agents.coverage.adaptive import (
+from beaconswarm.agents.coverage import params as P
+from beaconswarm.agents.coverage.adaptive import (
     VisitModel,
     adaptive_tessellation,
     area_law_exponent,
@@ -17,11 +17,11 @@ from agents.coverage.adaptive import (
     memory_visit_probability,
     visit_rank_correlation,
 )
-from agents.coverage.density import thesis_density
-from agents.coverage.exploration import interest
-from agents.coverage.robot import CoverageContext
-from agents.coverage.space import MissionSpace, grid
-from agents.coverage.voronoi import tessellate
+from beaconswarm.agents.coverage.density import thesis_density
+from beaconswarm.agents.coverage.exploration import interest
+from beaconswarm.agents.coverage.robot import CoverageContext
+from beaconswarm.agents.coverage.space import MissionSpace, grid
+from beaconswarm.agents.coverage.voronoi import tessellate
 
 SQUARE = MissionSpace.unit_square()
 ITERATIONS = 1000  # the thesis's run length (Fig. 58)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from agents.coverage.density import thesis_density
-from agents.coverage.exploration import (
+from beaconswarm.agents.coverage.density import thesis_density
+from beaconswarm.agents.coverage.exploration import (
     centroid_distances,
     choose_target,
     interest,
@@ -12,9 +12,9 @@ from agents.coverage.exploration import (
     visit_bound_with_travel,
     visit_radii,
 )
-from agents.coverage.maps import maps_equal
-from agents.coverage.params import DEFAULT
-from agents.coverage.robot import (
+from beaconswarm.agents.coverage.maps import maps_equal
+from beaconswarm.agents.coverage.params import DEFAULT
+from beaconswarm.agents.coverage.robot import (
     CoverageContext,
     MapMessage,
     PositionMessage,
@@ -23,9 +23,9 @@ from agents.coverage.robot import (
     sense,
     step,
 )
-from agents.coverage.simulate import first_all_visited, path_length, simulate
-from agents.coverage.space import MissionSpace, grid
-from agents.coverage.voronoi import tessellate
+from beaconswarm.agents.coverage.simulate import first_all_visited, path_length, simulate
+from beaconswarm.agents.coverage.space import MissionSpace, grid
+from beaconswarm.agents.coverage.voronoi import tessellate
 
 SQUARE = MissionSpace.unit_square()
 
@@ -113,7 +113,7 @@ def test_merging_received_maps_is_insensitive_to_duplicates_and_order(context):
 
 def test_exploration_visits_every_cell_within_the_bound_with_travel(context):
     """Nine big cells: Eq. 43 as printed (no travel time) is too tight here; with travel it holds."""
-    from agents.coverage.density import peak_value
+    from beaconswarm.agents.coverage.density import peak_value
 
     areas, r_bar = context.tessellation.areas, peak_value()
     times = {}

@@ -4,8 +4,8 @@ non-convex domains."""
 import numpy as np
 import pytest
 
-from agents.coverage.space import MissionSpace, grid
-from agents.coverage.voronoi import (
+from beaconswarm.agents.coverage.space import MissionSpace, grid
+from beaconswarm.agents.coverage.voronoi import (
     assign,
     assign_dense,
     hexagonal_bound,

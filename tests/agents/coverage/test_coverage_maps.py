@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agents.coverage.maps import CoverageMap, empty_map, maps_equal, merge, record_samples, record_visit, visited_mask
+from beaconswarm.agents.coverage.maps import CoverageMap, empty_map, maps_equal, merge, record_samples, record_visit, visited_mask
 
 CELLS, VORONOI = 6, 3
 
@@ -87,7 +87,7 @@ def test_bad_map_input_raises():
 
 def test_merge_entries_is_the_merge_of_a_map_holding_only_those_entries():
     """The sparse join robots use for deltas gives exactly the semilattice's merge (in place too)."""
-    from agents.coverage.maps import Entries, merge_entries
+    from beaconswarm.agents.coverage.maps import Entries, merge_entries
 
     rng = np.random.default_rng(8)
     for _ in range(30):

@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from agents.coverage.communication import (
+from beaconswarm.agents.coverage.communication import (
     combined_objective,
     communication_cost,
     data_rates,
@@ -12,12 +12,12 @@ from agents.coverage.communication import (
     relay_energy,
     transmit_energy,
 )
-from agents.coverage.density import drifting_density, thesis_density
-from agents.coverage.mixed import informative_region, peak_sites, place_static_sensors, region_coverage, residual_density
-from agents.coverage.objective import coverage_objective
-from agents.coverage.params import DEFAULT, RadioEnergyParams, RangeSensorParams
-from agents.coverage.sensing import joint_range_coverage, range_coverage, sensor_mass
-from agents.coverage.space import MissionSpace, grid
+from beaconswarm.agents.coverage.density import drifting_density, thesis_density
+from beaconswarm.agents.coverage.mixed import informative_region, peak_sites, place_static_sensors, region_coverage, residual_density
+from beaconswarm.agents.coverage.objective import coverage_objective
+from beaconswarm.agents.coverage.params import DEFAULT, RadioEnergyParams, RangeSensorParams
+from beaconswarm.agents.coverage.sensing import joint_range_coverage, range_coverage, sensor_mass
+from beaconswarm.agents.coverage.space import MissionSpace, grid
 
 SQUARE = MissionSpace.unit_square()
 RANGE = RangeSensorParams(r=0.1, r_l=0.05, lam=0.5, beta=0.5)
@@ -87,9 +87,9 @@ def test_rates_and_combined_objective(model):
 
 
 def test_iterative_update_beats_a_stale_model():
-    from agents.coverage.iterative import iterative_update
-    from agents.coverage.robot import CoverageContext
-    from agents.coverage.voronoi import tessellate
+    from beaconswarm.agents.coverage.iterative import iterative_update
+    from beaconswarm.agents.coverage.robot import CoverageContext
+    from beaconswarm.agents.coverage.voronoi import tessellate
 
     g = grid(SQUARE, 0.02)
     tess = tessellate(g, 9, np.random.default_rng(0), 50)
@@ -102,8 +102,8 @@ def test_iterative_update_beats_a_stale_model():
 
 def test_combined_objective_gradient_matches_finite_differences():
     """J = w1 F - w2 G as an objective a robot can climb (direct links to the base)."""
-    from agents.coverage.communication import combined_gradient
-    from agents.coverage.params import SensingParams
+    from beaconswarm.agents.coverage.communication import combined_gradient
+    from beaconswarm.agents.coverage.params import SensingParams
 
     sensing = SensingParams(lam=2.0, radial_nodes=24, angular_nodes=128)
     energy = RadioEnergyParams(gamma=1e-3, beta=0.5, n=2, eta=1e-3)  # exaggerated so G matters

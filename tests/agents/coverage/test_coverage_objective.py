@@ -4,8 +4,8 @@ the Li-Cassandras closed form and Monte Carlo."""
 import numpy as np
 import pytest
 
-from agents.coverage.density import thesis_density
-from agents.coverage.objective import (
+from beaconswarm.agents.coverage.density import thesis_density
+from beaconswarm.agents.coverage.objective import (
     coverage_objective,
     dense_gradient,
     gradient_step,
@@ -13,9 +13,9 @@ from agents.coverage.objective import (
     local_gradient,
     neighbour_lists,
 )
-from agents.coverage.params import SensingParams
-from agents.coverage.sensing import detection_probability, joint_detection, sensor_mass
-from agents.coverage.space import MissionSpace, grid
+from beaconswarm.agents.coverage.params import SensingParams
+from beaconswarm.agents.coverage.sensing import detection_probability, joint_detection, sensor_mass
+from beaconswarm.agents.coverage.space import MissionSpace, grid
 
 SQUARE = MissionSpace.unit_square()
 
@@ -162,9 +162,9 @@ def test_gradient_with_an_obstacle_in_the_disk_matches_finite_differences():
 
 def test_local_terms_are_the_gradient_and_the_coverage_bit_for_bit():
     """The robot evaluates its disk once for both Eq. 37 and its share of F."""
-    from agents.coverage import MissionSpace, thesis_density
-    from agents.coverage.objective import local_coverage, local_gradient, local_terms
-    from agents.coverage.params import DEFAULT
+    from beaconswarm.agents.coverage import MissionSpace, thesis_density
+    from beaconswarm.agents.coverage.objective import local_coverage, local_gradient, local_terms
+    from beaconswarm.agents.coverage.params import DEFAULT
 
     space = MissionSpace.polygon([[0, 0], [1, 0], [1, 1], [0, 1]], [[[0.4, 0.4], [0.6, 0.4], [0.6, 0.6], [0.4, 0.6]]])
     rng = np.random.default_rng(4)

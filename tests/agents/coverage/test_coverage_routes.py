@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from agents.coverage.density import thesis_density
-from agents.coverage.params import DEFAULT
-from agents.coverage.robot import CoverageContext
-from agents.coverage.routes import route_distances, route_fields
-from agents.coverage.simulate import first_all_visited, simulate
-from agents.coverage.space import MissionSpace, grid
-from agents.coverage.voronoi import tessellate
+from beaconswarm.agents.coverage.density import thesis_density
+from beaconswarm.agents.coverage.params import DEFAULT
+from beaconswarm.agents.coverage.robot import CoverageContext
+from beaconswarm.agents.coverage.routes import route_distances, route_fields
+from beaconswarm.agents.coverage.simulate import first_all_visited, simulate
+from beaconswarm.agents.coverage.space import MissionSpace, grid
+from beaconswarm.agents.coverage.voronoi import tessellate
 
 WALL = ((0.48, 0.0), (0.52, 0.0), (0.52, 0.8), (0.48, 0.8))  # a door above y = 0.8
 

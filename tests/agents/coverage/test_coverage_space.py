@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.coverage.space import MissionSpace, grid
+from beaconswarm.agents.coverage.space import MissionSpace, grid
 
 
 def test_contains_with_an_obstacle_and_a_concave_boundary():

@@ -14,9 +14,9 @@ import msgspec
 import numpy as np
 import pytest
 
-from agents.coverage.exchange import RETRY_TICKS, MapExchange
-from agents.coverage.maps import CoverageMap, empty_map, maps_equal, merge, record_samples, record_visit
-from agents.coverage.messages import MapAck, MapDelta
+from beaconswarm.agents.coverage.exchange import RETRY_TICKS, MapExchange
+from beaconswarm.agents.coverage.maps import CoverageMap, empty_map, maps_equal, merge, record_samples, record_visit
+from beaconswarm.agents.coverage.messages import MapAck, MapDelta
 
 C, V = 60, 8
 A, B = 0, 1  # map ids (writers) of the two robots

@@ -5,13 +5,13 @@ limit, finite differences, bad input."""
 import numpy as np
 import pytest
 
-from agents.coverage import params as P
-from agents.coverage.density import thesis_density
-from agents.coverage.iterative import greedy_placement
-from agents.coverage.mixed import place_static_sensors, residual_density
-from agents.coverage.objective import gradient_step, local_coverage
-from agents.coverage.params import RangeSensorParams, SensingParams
-from agents.coverage.residual import (
+from beaconswarm.agents.coverage import params as P
+from beaconswarm.agents.coverage.density import thesis_density
+from beaconswarm.agents.coverage.iterative import greedy_placement
+from beaconswarm.agents.coverage.mixed import place_static_sensors, residual_density
+from beaconswarm.agents.coverage.objective import gradient_step, local_coverage
+from beaconswarm.agents.coverage.params import RangeSensorParams, SensingParams
+from beaconswarm.agents.coverage.residual import (
     ascent_step,
     compare_with_greedy,
     deployment_starts,
@@ -20,7 +20,7 @@ from agents.coverage.residual import (
     residual_function,
     residual_gradient,
 )
-from agents.coverage.space import MissionSpace, grid
+from beaconswarm.agents.coverage.space import MissionSpace, grid
 
 SQUARE = MissionSpace.unit_square()
 PARAMS = P.DEFAULT

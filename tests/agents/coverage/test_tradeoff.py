@@ -7,20 +7,20 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from agents.coverage.communication import (
+from beaconswarm.agents.coverage.communication import (
     combined_gradient,
     communication_cost,
     data_rates,
     delivery_costs,
     transmit_energy,
 )
-from agents.coverage.density import thesis_density
-from agents.coverage.objective import gradient_step, local_coverage
-from agents.coverage.params import DEFAULT, MotionParams, RadioEnergyParams, SensingParams
-from agents.coverage.robot import CoverageContext, gradient_move
-from agents.coverage.simulate import apply_move
-from agents.coverage.space import MissionSpace, grid
-from agents.coverage.tradeoff import (
+from beaconswarm.agents.coverage.density import thesis_density
+from beaconswarm.agents.coverage.objective import gradient_step, local_coverage
+from beaconswarm.agents.coverage.params import DEFAULT, MotionParams, RadioEnergyParams, SensingParams
+from beaconswarm.agents.coverage.robot import CoverageContext, gradient_move
+from beaconswarm.agents.coverage.simulate import apply_move
+from beaconswarm.agents.coverage.space import MissionSpace, grid
+from beaconswarm.agents.coverage.tradeoff import (
     UNREACHABLE,
     communication_energy,
     communication_gradient,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.coverage.space import MissionSpace
+from beaconswarm.agents.coverage.space import MissionSpace
 
 SQUARE = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
 #: A 1 mm wall from y = 0.1 to 0.9 at x = 0.5.

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from agents.deployment import auction
-from agents.deployment.auction import Accept, Auctioneer, Award, Bid, Bidder, Decline, Delivered, Job, Receipt, Revoke
+from beaconswarm.agents.deployment import auction
+from beaconswarm.agents.deployment.auction import Accept, Auctioneer, Award, Bid, Bidder, Decline, Delivered, Job, Receipt, Revoke
 
 SPEC = {"behaviour": {"kind": "position_server"}}
 HERE = (0.5, 0.5)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from agents.deployment import consensus as C
+from beaconswarm.agents.deployment import consensus as C
 
 
 def lossy_run(a, b, loss, rng, step=C.step, make=C.start, ticks=500, duplicate=0.0):

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from agents import polygon as Pg
-from agents.deployment import design as Dz
-from agents.deployment import params as P
+from beaconswarm.agents import polygon as Pg
+from beaconswarm.agents.deployment import design as Dz
+from beaconswarm.agents.deployment import params as P
 
 UNIT = Pg.validate_polygon(Pg.UNIT_SQUARE)
 ANCHORS = np.asarray(P.ANCHORS)

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from agents import polygon as P
-from agents.deployment import grid as G
-from agents.deployment.quality import visible_counts
+from beaconswarm.agents import polygon as P
+from beaconswarm.agents.deployment import grid as G
+from beaconswarm.agents.deployment.quality import visible_counts
 
 UNIT = [(0, 0), (1, 0), (1, 1), (0, 1)]
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from agents.deployment import growth as G
-from agents.deployment.grid import triangle_grid
-from agents.deployment.quality import point_variance
+from beaconswarm.agents.deployment import growth as G
+from beaconswarm.agents.deployment.grid import triangle_grid
+from beaconswarm.agents.deployment.quality import point_variance
 
 CFG = G.Config(per_side=30, budget=30)
 

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from agents.deployment import params as P
-from agents.deployment.network import Network, self_localize
-from agents.deployment.quality import triplet_covariance
-from agents.localization import total_covariance, bearings_to
+from beaconswarm.agents.deployment import params as P
+from beaconswarm.agents.deployment.network import Network, self_localize
+from beaconswarm.agents.deployment.quality import triplet_covariance
+from beaconswarm.agents.localization import total_covariance, bearings_to
 
 
 @pytest.mark.parametrize("anchors", [[[0, 0], [1, 0]], [[0, 0]], [[0, 0, 0], [1, 0, 0], [0, 1, 0]]])

@@ -3,8 +3,8 @@ from itertools import combinations
 import numpy as np
 import pytest
 
-from agents.deployment import quality as Q
-from agents.localization import bearings_to, total, total_covariance, variance_map
+from beaconswarm.agents.deployment import quality as Q
+from beaconswarm.agents.localization import bearings_to, total, total_covariance, variance_map
 
 D = 0.25
 

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from agents import polygon as poly_
-from agents.deployment import equilateral as E
-from agents.deployment import growth as G
-from agents.deployment.grid import arrangement_points, lattice, lattice_density
-from agents.deployment.quality import point_variance, visible_counts
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.deployment import equilateral as E
+from beaconswarm.agents.deployment import growth as G
+from beaconswarm.agents.deployment.grid import arrangement_points, lattice, lattice_density
+from beaconswarm.agents.deployment.quality import point_variance, visible_counts
 
 UNIT = poly_.validate_polygon(poly_.UNIT_SQUARE)
 

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from agents.deployment import grid as G
-from agents.deployment import params as P
-from agents.deployment import patterns as Pt
+from beaconswarm.agents.deployment import grid as G
+from beaconswarm.agents.deployment import params as P
+from beaconswarm.agents.deployment import patterns as Pt
 
 NEIGHBOURS = {"triangle": 6, "square": 4, "hexagonal": 3}
 VORONOI_CIRCUMRADIUS = {"triangle": 1 / np.sqrt(3), "square": 1 / np.sqrt(2), "hexagonal": 1.0}

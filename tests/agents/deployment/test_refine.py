@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from agents.deployment import params as P
-from agents.deployment.network import self_localize
-from agents.deployment.refine import (
+from beaconswarm.agents.deployment import params as P
+from beaconswarm.agents.deployment.network import self_localize
+from beaconswarm.agents.deployment.refine import (
     corridor,
     corridor_anchors,
     corridor_network,

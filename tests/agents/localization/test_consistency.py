@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from agents.localization import (
+from beaconswarm.agents.localization import (
     IntermittentEKF,
     bearings_to,
     total,
     total_covariance,
     total_covariance_unscented,
 )
-from agents.localization.params import BEARING_VAR, ODOMETRY_SPEED_VAR, beacons_table1, beacons_table2
+from beaconswarm.agents.localization.params import BEARING_VAR, ODOMETRY_SPEED_VAR, beacons_table1, beacons_table2
 
 BEACONS = beacons_table2()
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from agents.localization import bearings_to, total, total_covariance, total_jacobian, variance_map
-from agents.localization.params import beacons_table1
+from beaconswarm.agents.localization import bearings_to, total, total_covariance, total_jacobian, variance_map
+from beaconswarm.agents.localization.params import beacons_table1
 
 BEACONS = beacons_table1()
 SPACING = np.linalg.norm(BEACONS[0] - BEACONS[1])
@@ -106,7 +106,7 @@ def test_variance_map_bad_grid():
 def test_unscented_fast_path_is_the_general_one():
     """Isotropic beacon variances take ``unscented_rows``; the same variances as (3, 2, 2)
     matrices take the general sigma-point path: the covariances agree."""
-    from agents.localization import covariance
+    from beaconswarm.agents.localization import covariance
 
     total_covariance_unscented, unscented_rows = covariance.total_covariance_unscented, covariance.unscented_rows
 

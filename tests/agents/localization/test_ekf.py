@@ -5,7 +5,7 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
-from agents.localization import (
+from beaconswarm.agents.localization import (
     GATE_99,
     IntermittentEKF,
     bearings_to,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.localization import METHODS, bearings_to, localize, total, total_covariance, triplets
+from beaconswarm.agents.localization import METHODS, bearings_to, localize, total, total_covariance, triplets
 
 
 def test_triplets_enumerates_all_combinations():

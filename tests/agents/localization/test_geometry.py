@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from agents.localization.geometry import wrap, wrap_angle
+from beaconswarm.agents.localization.geometry import wrap, wrap_angle
 
 
 def test_wrap_of_a_float_is_wrap_angle_bit_for_bit():

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from agents.localization import (
+from beaconswarm.agents.localization import (
     IntermittentEKF,
     bearings_to,
     dead_reckoning,
@@ -22,7 +22,7 @@ from agents.localization import (
     total_covariance_unscented,
     unicycle,
 )
-from agents.localization import params
+from beaconswarm.agents.localization import params
 
 DT = params.DT
 SPEED_VAR = params.ODOMETRY_SPEED_VAR

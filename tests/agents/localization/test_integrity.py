@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.localization import bearings_to, localize
-from agents.localization.integrity import ALPHA, checked_fix, residuals
+from beaconswarm.agents.localization import bearings_to, localize
+from beaconswarm.agents.localization.integrity import ALPHA, checked_fix, residuals
 
 BEARING_VAR = 1e-3
 BEACON_VAR = 1e-4
@@ -95,7 +95,7 @@ def _statistic_numpy(pose, beacons, bearings, beacon_var, bearing_var, iteration
 
 
 def test_the_statistic_matches_numpys_least_squares():
-    from agents.localization import integrity
+    from beaconswarm.agents.localization import integrity
 
     rng = np.random.default_rng(11)
     compared = 0
@@ -118,7 +118,7 @@ def test_the_statistic_matches_numpys_least_squares():
 
 
 def test_a_rank_deficient_step_falls_back_to_the_minimum_norm_step():
-    from agents.localization import integrity
+    from beaconswarm.agents.localization import integrity
 
     # Every row of J equal (all beacons at one point): rank 1, no Cholesky; numpy's minimum-norm
     # least-squares step, and a finite statistic no larger than at the start.

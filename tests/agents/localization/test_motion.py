@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.localization import dead_reckoning, unicycle, unicycle_jacobian, unicycle_to_wheel_speeds, wheel_speeds_to_unicycle
+from beaconswarm.agents.localization import dead_reckoning, unicycle, unicycle_jacobian, unicycle_to_wheel_speeds, wheel_speeds_to_unicycle
 
 
 def test_wheel_speeds_round_trip_and_eq27():
@@ -48,7 +48,7 @@ def test_bad_input():
 def test_float_step_is_bitwise_the_numpy_step():
     """The EKF's float path (``_unicycle_step``) gives exactly ``unicycle``'s pose and
     ``unicycle_jacobian``'s entries."""
-    from agents.localization.motion import _unicycle_step
+    from beaconswarm.agents.localization.motion import _unicycle_step
 
     rng = np.random.default_rng(5)
     for _ in range(2000):

@@ -6,17 +6,17 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from agents import polygon as poly_
-from agents.deployment.quality import point_variance
-from agents.localization import variance_map
-from agents.localization.occlusion import (
+from beaconswarm.agents import polygon as poly_
+from beaconswarm.agents.deployment.quality import point_variance
+from beaconswarm.agents.localization import variance_map
+from beaconswarm.agents.localization.occlusion import (
     occluded_point_variance,
     occluded_variance_map,
     occluders,
     strictly_inside,
     visible,
 )
-from agents.localization.params import BEACON_VAR, BEARING_VAR, beacons_table1
+from beaconswarm.agents.localization.params import BEACON_VAR, BEARING_VAR, beacons_table1
 
 SQUARE = np.array([[1.0, 1.0], [2.0, 1.0], [2.0, 2.0], [1.0, 2.0]])  # counter-clockwise
 #: An L (reflex vertex at (1, 1)), counter-clockwise.

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from agents.localization import params
-from agents.localization.geometry import wrap_angle
-from agents.localization.quadrotor import (
+from beaconswarm.agents.localization import params
+from beaconswarm.agents.localization.geometry import wrap_angle
+from beaconswarm.agents.localization.quadrotor import (
     GRAVITY,
     INPUT_VAR,
     P0,

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from agents.localization import METHODS, bearings_to, localize
-from agents.localization import fusion
-from agents.localization.params import BEARING_VAR
+from beaconswarm.agents.localization import METHODS, bearings_to, localize
+from beaconswarm.agents.localization import fusion
+from beaconswarm.agents.localization.params import BEARING_VAR
 
 #: 2-D 99.99 % chi-square quantile: "outside its own ellipse".
 Q2 = chi2.ppf(0.9999, 2)

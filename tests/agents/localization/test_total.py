@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.localization import bearings_to, total, wrap_angle
+from beaconswarm.agents.localization import bearings_to, total, wrap_angle
 
 
 def _circumcircle_distance(beacons, points):

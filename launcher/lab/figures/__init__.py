@@ -1,0 +1,1 @@
+"""The experiments' figures (matplotlib, Agg): one module per experiment, PNG files only."""
