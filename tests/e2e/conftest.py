@@ -143,3 +143,14 @@ class Swarm:
 @pytest.fixture(scope="session")
 def swarm() -> type[Swarm]:
     return Swarm
+
+
+@pytest.fixture(scope="session")
+def deploy_on_one_host(tmp_path_factory):
+    """``deploy.toml`` run whole over processes on this host once, for every test that compares a
+    run across hosts or workers with it: ``(RunResult, recording path)``."""
+    from beaconswarm.launcher import runner
+    from beaconswarm.launcher.scenarios import example
+
+    path = tmp_path_factory.mktemp("deploy-one-host") / "one.mcap"
+    return runner.execute(example("deploy"), path), path

@@ -51,9 +51,12 @@ SCENARIOS = {
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
-def test_a_run_across_three_hosts_records_the_same_digest_as_on_one(tmp_path, bed, name):
+def test_a_run_across_three_hosts_records_the_same_digest_as_on_one(tmp_path, bed, name, request):
     s = SCENARIOS[name]()
-    one = runner.execute(s, tmp_path / "one.mcap")
+    if name == "deploy":  # run whole on one host once for the suite (tests/e2e/conftest.py)
+        one, one_path = request.getfixturevalue("deploy_on_one_host")
+    else:
+        one, one_path = runner.execute(s, tmp_path / "one.mcap"), tmp_path / "one.mcap"
     where: dict[str, int] = {}
 
     def started(pids: dict[str, int]) -> None:
@@ -62,7 +65,7 @@ def test_a_run_across_three_hosts_records_the_same_digest_as_on_one(tmp_path, be
     three = runner.execute(s, tmp_path / "three.mcap", hosts=bed.hosts, on_started=started)
     assert one.stopped == three.stopped == "completed" and not one.failures and not three.failures
     assert three.routers == 3 and three.dropped == one.dropped
-    assert digest(tmp_path / "one.mcap") == digest(tmp_path / "three.mcap")
+    assert digest(one_path) == digest(tmp_path / "three.mcap")
     control = inspect.summarize(tmp_path / "three.mcap")["control_plane"]
     assert control["published"] == control["recorded"] > 0  # lossless across the hosts' links
     # The assignment is recorded, and each process ran in its host's namespace.

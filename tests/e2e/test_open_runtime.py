@@ -54,13 +54,14 @@ def test_a_dropped_beacon_is_a_new_process_and_the_run_repeats(swarm, tmp_path):
     assert replies and all(d.sim_ns > 2.0e9 for d in replies)
 
 
-@pytest.mark.parametrize("name", [n for n in scenarios.examples() if n != "drop"])
+# drop: below; deploy: whole, over processes under load against one process, in test_deployment_over_bus.py
+@pytest.mark.parametrize("name", [n for n in scenarios.examples() if n not in ("drop", "deploy")])
 def test_every_shipped_scenario_has_one_digest_in_one_process_and_in_many(swarm, tmp_path, name):
     scenario = Path(scenarios.__file__).parent / f"{name}.toml"
     shutil.copy(scenario, tmp_path / scenario.name)
     # The deployment and coverage scenarios run for minutes: their first 8 s hold every kind of
     # exchange (designs, agreements, claims, placements, bids; positions, map deltas, acks);
-    # deploy.toml runs whole in test_deployment_over_bus.py, the coverage ones whole in process
+    # the coverage ones run whole in process
     # in tests/agents/behaviours/test_coverage.py and over the bus in test_coverage_over_bus.py.
     options = ("--duration", "8") if name.startswith(("deploy", "coverage", "explore")) else ()
     multi, single, _ = run_both(swarm, tmp_path / scenario.name, tmp_path, *options)

@@ -108,9 +108,12 @@ class _Census(threading.Thread):
 
 
 @pytest.mark.parametrize("name, topology, tls", [("bench", "star", False), ("deploy", "star", False), ("bench", "line", True)])
-def test_a_run_on_two_workers_records_the_same_digest_as_on_one_host(tmp_path, workers, name, topology, tls):
+def test_a_run_on_two_workers_records_the_same_digest_as_on_one_host(tmp_path, workers, name, topology, tls, request):
     s = sized.swarm_scenario(12, 1.0) if name == "bench" else scenarios.example("deploy")
-    one = runner.execute(s, tmp_path / "one.mcap")
+    if name == "deploy":  # run whole on one host once for the suite (tests/e2e/conftest.py)
+        one, one_path = request.getfixturevalue("deploy_on_one_host")
+    else:
+        one, one_path = runner.execute(s, tmp_path / "one.mcap"), tmp_path / "one.mcap"
     idle = {k: workers.pids(k) for k in (1, 2)}  # a worker and its forkserver
     census = _Census(workers)
     census.start()
@@ -118,7 +121,7 @@ def test_a_run_on_two_workers_records_the_same_digest_as_on_one_host(tmp_path, w
     census.done.set()
     census.join()
     assert one.stopped == meshed.stopped == "completed" and not meshed.failures and meshed.dropped == one.dropped
-    assert digest(tmp_path / "one.mcap") == digest(tmp_path / "mesh.mcap")
+    assert digest(one_path) == digest(tmp_path / "mesh.mcap")
     control = inspect.summarize(tmp_path / "mesh.mcap")["control_plane"]
     assert control["published"] == control["recorded"] > 0
     assigned = json.loads(reader.metadata(tmp_path / "mesh.mcap")["run"]["hosts"])
