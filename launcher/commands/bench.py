@@ -18,7 +18,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     subparsers.choices["bench"].set_defaults(func=_run)
 
 
-def _common(parser: argparse.ArgumentParser) -> None:
+def _common(parser: argparse.ArgumentParser, name: str) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
 

@@ -19,8 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     subparsers.choices["experiment"].set_defaults(func=_run)
 
 
-def _common(parser: argparse.ArgumentParser) -> None:
-    name = parser.prog.rsplit(" ", 1)[1]
+def _common(parser: argparse.ArgumentParser, name: str) -> None:
     parser.add_argument("--out", type=Path, default=Path("out") / name, help=f"output folder (default: out/{name}/)")
     parser.add_argument("--seed", type=seed, default=0, help="random seed (default: 0)")
 

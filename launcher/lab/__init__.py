@@ -34,12 +34,13 @@ def register(subparsers: argparse._SubParsersAction, command: str, package: Modu
 
 
 def parser_for(command: str, package: ModuleType, name: str,
-               common: Callable[[argparse.ArgumentParser], None]) -> tuple[argparse.ArgumentParser, ModuleType]:
-    """Entry ``name`` of ``package`` and its option parser: the options ``common`` adds (every
-    entry's), then the entry module's own ``arguments(parser)``, whose ``dest`` are its ``run``'s keywords."""
+               common: Callable[[argparse.ArgumentParser, str], None]) -> tuple[argparse.ArgumentParser, ModuleType]:
+    """Entry ``name`` of ``package`` and its option parser: the options ``common(parser, name)``
+    adds (every entry's), then the entry module's own ``arguments(parser)``, whose ``dest`` are its
+    ``run``'s keywords."""
     module = importlib.import_module(f"{package.__name__}.{name}")
     parser = argparse.ArgumentParser(prog=f"swarm {command} {name}", description=(module.__doc__ or "").strip().split("\n")[0])
-    common(parser)
+    common(parser, name)
     if hasattr(module, "arguments"):
         module.arguments(parser)
     return parser, module

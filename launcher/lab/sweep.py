@@ -464,10 +464,8 @@ def _worker_init() -> None:
     signal.signal(signal.SIGTERM, _on_term)
     # What every run needs, imported once per worker rather than inside the first run.
     import beaconswarm.launcher.inproc  # noqa: F401
-    from beaconswarm import launcher
     import beaconswarm.launcher.runner  # noqa: F401
     import beaconswarm.recordings.inspect  # noqa: F401
-    from beaconswarm import recordings
 
 
 def _on_term(_signum: int, _frame: Any) -> None:
