@@ -232,7 +232,6 @@ OVERSIZED = {
     "bus/channel.py": 679,
     "bus/radio.py": 616,
     "launcher/generator.py": 1019,
-    "launcher/lab/experiments/thesis.py": 1477,
     "launcher/lab/sweep.py": 950,
     "launcher/runner.py": 696,
     "recordings/coverage.py": 615,

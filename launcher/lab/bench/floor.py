@@ -160,7 +160,6 @@ def _lockstep(agents: int, ticks: int, hop: bool, active: int | None = None) -> 
     return result
 
 
-
 def arguments(parser: argparse.ArgumentParser) -> None:
     """``swarm bench floor``'s options (``run``'s keywords)."""
     from beaconswarm.launcher.commands.arguments import positive_int
@@ -168,6 +167,7 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--agents", type=positive_int, default=1000, help="number of agents (default: 1000)")
     parser.add_argument("--active", type=positive_int, default=None,
                         help="agents that answer each tick, the others only hold a session (default: all)")
+
 
 def run(quick: bool = False, agents: int = 1000, active: int | None = None, ticks: int | None = None) -> dict[str, Any]:
     """The floor at ``agents`` null agent processes of which ``active`` answer each tick (default:

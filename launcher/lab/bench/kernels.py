@@ -61,12 +61,12 @@ def _once(name: str, agents: int, duration: float, native: bool) -> dict[str, An
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-
 def arguments(parser: argparse.ArgumentParser) -> None:
     """``swarm bench kernels``'s options (``run``'s keywords)."""
     from beaconswarm.launcher.commands.arguments import positive_int
 
     parser.add_argument("--agents", type=positive_int, default=300, help="number of agents (default: 300)")
+
 
 def run(quick: bool = False, agents: int = 300, repeats: int = 2) -> dict[str, Any]:
     """Each workload ``repeats`` times pinned and native, alternating; the best wall time of each."""

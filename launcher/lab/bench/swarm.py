@@ -104,7 +104,6 @@ def with_propagation(s: scn.Scenario) -> scn.Scenario:
     return msgspec.structs.replace(s, radio=msgspec.structs.replace(s.radio, propagation=prop))
 
 
-
 def arguments(parser: argparse.ArgumentParser) -> None:
     """``swarm bench swarm``'s options (``run``'s keywords)."""
     from beaconswarm.launcher.commands.arguments import positive_float, positive_int, topologies
@@ -122,6 +121,7 @@ def arguments(parser: argparse.ArgumentParser) -> None:
                         help="also run it with path loss and shadowing instead of the range disk: RTF side by side")
     parser.add_argument("--no-open-run", dest="access", action="store_false",
                         help="skip the second run without authentication and ACL (their cost, side by side)")
+
 
 def run(quick: bool = False, agents: int = 100, routers: int | None = None, inproc: bool = False,
         duration: float | None = None, access: bool = True, hosts: int | None = None,

@@ -22,12 +22,12 @@ SWEEP = ((0.1, 0.3, 0.5), range(1, 5), 5.0)
 QUICK = ((0.1, 0.3), range(1, 3), 1.0)
 
 
-
 def arguments(parser: argparse.ArgumentParser) -> None:
     """``swarm bench sweep``'s options (``run``'s keywords)."""
     from beaconswarm.launcher.commands.arguments import positive_int
 
     parser.add_argument("--jobs", type=positive_int, default=2, help="jobs of the --inproc leg (default: 2, at most the cores)")
+
 
 def run(quick: bool = False, jobs: int = 2) -> dict[str, Any]:
     """Run the sweep with one job over the multi-process runtime, then with ``jobs`` (at most the

@@ -129,12 +129,12 @@ def multi_beacon_comparison(rng: np.random.Generator, runs: int, bearing_var: fl
     return out
 
 
-
 def arguments(parser: argparse.ArgumentParser) -> None:
     """``swarm experiment localization``'s options (``run``'s keywords)."""
     from beaconswarm.launcher.commands.arguments import positive_int
 
     parser.add_argument("--runs", type=positive_int, default=100, help="Monte Carlo runs (default: 100)")
+
 
 def run(out: Path, seed: int = 0, runs: int = 100, figures: bool = True) -> dict:
     """Run the experiment; write ``out/metrics.json`` (and figures) and return the metrics."""

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from beaconswarm.launcher.lab.experiments import thesis as rep
+from beaconswarm.launcher.lab.thesis import claim, coverage
 
 
 @pytest.fixture(scope="module")
@@ -161,7 +162,7 @@ def test_section_claims_have_allowed_verdicts_and_the_direct_calls_numbers(repor
     assert all(f"w2 {w:g}: F {f:.3f}" in c["App. A"]["ours"] for w, f in zip(curve.omega2, curve.F))
     p = c["§4.3.1"]["numbers"]
     assert p["coverage_density"][0] == coverage_density("triangle", DP.D_MAX)
-    direct = quality_versus_density(densities=(rep.PATTERN_DENSITY,), per_side=rep.PATTERN_SAMPLES)
+    direct = quality_versus_density(densities=(claim.PATTERN_DENSITY,), per_side=claim.PATTERN_SAMPLES)
     assert p["U"] == pytest.approx(direct.U[:, 0].tolist(), rel=1e-12)
     # the verdicts follow the stated tests on those numbers
     assert (c["§3.5.3"]["verdict"] == "reproduced") == (q["rmse"]["ekf"] < min(q["rmse"]["dead_reckoning"], q["rmse"]["total"]))
@@ -180,8 +181,8 @@ def test_second_fig56_needs_its_figure(report):
     assert "coverage/weight_attenuated.png" in c["figures"] and (out / "coverage" / "weight_attenuated.png").is_file()
     assert c["numbers"]["figure_drawn"] is True
     missing = dict(c["numbers"], figure_drawn=False)
-    assert rep._j56b(missing).verdict == "differs" and "missing" in rep._j56b(missing).reason
-    assert rep._j56b(c["numbers"]).verdict == c["verdict"]
+    assert coverage.judge_56b(missing).verdict == "differs" and "missing" in coverage.judge_56b(missing).reason
+    assert coverage.judge_56b(c["numbers"]).verdict == c["verdict"]
 
 
 def test_format_table_has_the_counts_and_one_line_per_figure(report):
