@@ -24,7 +24,7 @@ def entries(path: Iterable[str]) -> list[str]:
 
 def register(subparsers: argparse._SubParsersAction, command: str, package: ModuleType, help: str) -> None:
     """``swarm COMMAND NAME [options]`` over the entries of ``package`` (a lab package): NAME is
-    checked against :func:`entries`, the options are left for :func:`parse`, so that ``swarm
+    checked against :func:`entries`, the options are left for :func:`parser_for`, so that ``swarm
     COMMAND --help`` imports no entry."""
     names = entries(package.__path__)
     parser = subparsers.add_parser(command, help=help, description=f"{help[0].upper()}{help[1:]}: one of {', '.join(names)}; "
